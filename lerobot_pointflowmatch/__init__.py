@@ -1,0 +1,14 @@
+"""PointFlowMatch: point-cloud manipulation policies by conditional flow matching, for LeRobot.
+
+Importing this package registers the ``pointflowmatch`` policy type and its processor
+steps with LeRobot.
+"""
+
+from lerobot_pointflowmatch import processor  # noqa: F401  (registers processor steps)
+from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.policy.modeling_pointflowmatch import PointFlowMatchPolicy
+from lerobot_pointflowmatch.policy.processor_pointflowmatch import make_pointflowmatch_pre_post_processors
+
+__version__ = "0.1.0"
+
+__all__ = ["PointFlowMatchConfig", "PointFlowMatchPolicy", "make_pointflowmatch_pre_post_processors"]

@@ -1,0 +1,54 @@
+"""Conditional flow matching in Euclidean space (Lipman et al., 2023), the paper's default.
+
+Straight-line paths from Gaussian noise ``z0`` to data ``z1``: ``z_t = t z1 + (1 - t) z0``
+with constant target velocity ``z1 - z0``; rot6d is treated as a plain 6-vector and only
+orthonormalized after sampling (the "Euclidean formulation").
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
+from lerobot_pointflowmatch.flows.schedules import integration_times
+
+
+class EuclideanCFM(FlowObjective):
+    """Args:
+    time_scale: the network sees ``t * time_scale`` (the paper uses 20), which spreads
+        t in [0, 1] over more of the sinusoidal embedding's frequencies.
+    schedule: "uniform" or "exponential" Euler step sizes at inference.
+    schedule_decay: rate of the exponential schedule.
+    """
+
+    def __init__(self, time_scale: float = 20.0, schedule: str = "uniform", schedule_decay: float = 4.0):
+        self.time_scale = time_scale
+        self.schedule = schedule
+        self.schedule_decay = schedule_decay
+        integration_times(1, schedule, schedule_decay)  # fail now on an unknown schedule
+
+    def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
+        z1 = actions
+        z0 = torch.randn_like(z1)
+        t = torch.rand(z1.shape[0], device=z1.device, dtype=z1.dtype)
+        z_t = t[:, None, None] * z1 + (1 - t[:, None, None]) * z0
+        velocity = net(z_t, t * self.time_scale, cond)
+        return (velocity - (z1 - z0)) ** 2
+
+    @torch.no_grad()
+    def sample(
+        self,
+        net: VelocityNet,
+        cond: Tensor,
+        shape: tuple[int, int],
+        num_steps: int,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        batch = cond.shape[0]
+        z = torch.randn((batch, *shape), generator=generator, device=cond.device, dtype=cond.dtype)
+        times = integration_times(num_steps, self.schedule, self.schedule_decay).tolist()
+        for t, t_next in zip(times[:-1], times[1:], strict=True):
+            t_batch = torch.full((batch,), t * self.time_scale, device=cond.device, dtype=cond.dtype)
+            z = z + (t_next - t) * net(z, t_batch, cond)
+        return z

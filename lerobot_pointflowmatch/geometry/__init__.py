@@ -1,0 +1,1 @@
+"""Pure, batched geometry functions shared by the policy, the processor and the simulator."""

@@ -1,0 +1,158 @@
+"""Conditional 1D U-Net over the action horizon (Diffusion-Policy style, Chi et al., 2023).
+
+Written here rather than imported from LeRobot: LeRobot's U-Net is built from a
+``DiffusionConfig`` and is not public API, and our objectives feed it a continuous
+time value (flow matching) as well as integer timesteps (DDIM).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from einops import rearrange
+from torch import Tensor, nn
+
+
+class SinusoidalTimeEmbedding(nn.Module):
+    """Transformer-style sinusoidal embedding of a scalar time.
+
+    Args:
+        dim: even embedding size.
+    """
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        if dim % 2:
+            raise ValueError(f"time embedding size must be even, got {dim}")
+        half = dim // 2
+        freqs = torch.exp(-math.log(10000.0) * torch.arange(half) / (half - 1))
+        self.register_buffer("freqs", freqs, persistent=False)
+
+    def forward(self, t: Tensor) -> Tensor:
+        """(B,) -> (B, dim)."""
+        angles = t.float()[:, None] * self.freqs[None, :]
+        return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+class Conv1dBlock(nn.Sequential):
+    """Conv1d -> GroupNorm -> Mish, length preserving."""
+
+    def __init__(self, in_ch: int, out_ch: int, kernel_size: int, n_groups: int) -> None:
+        super().__init__(
+            nn.Conv1d(in_ch, out_ch, kernel_size, padding=kernel_size // 2),
+            nn.GroupNorm(n_groups, out_ch),
+            nn.Mish(),
+        )
+
+
+class ConditionalResidualBlock1d(nn.Module):
+    """Two conv blocks with FiLM (per-channel scale and bias) from the condition in between."""
+
+    def __init__(self, in_ch: int, out_ch: int, cond_dim: int, kernel_size: int, n_groups: int) -> None:
+        super().__init__()
+        self.block1 = Conv1dBlock(in_ch, out_ch, kernel_size, n_groups)
+        self.block2 = Conv1dBlock(out_ch, out_ch, kernel_size, n_groups)
+        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * out_ch))
+        self.residual = nn.Conv1d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
+
+    def forward(self, x: Tensor, cond: Tensor) -> Tensor:
+        """x: (B, in_ch, H), cond: (B, cond_dim) -> (B, out_ch, H)."""
+        out = self.block1(x)
+        scale, bias = rearrange(self.film(cond), "b (two c) -> two b c 1", two=2)
+        out = self.block2(scale * out + bias)
+        return out + self.residual(x)
+
+
+class ConditionalUnet1d(nn.Module):
+    """Velocity / noise network: maps a noisy action sequence, a time and a condition to
+    a sequence of the same shape.
+
+    Args:
+        action_dim: D, channels of the action sequence.
+        cond_dim: size of the global condition (encoded observation history).
+        down_dims: channel widths per level; the sequence is halved between levels, so the
+            horizon must be divisible by ``2 ** (len(down_dims) - 1)``.
+        kernel_size: temporal kernel of every convolution.
+        n_groups: GroupNorm groups (must divide every width).
+        time_embed_dim: size of the sinusoidal time embedding.
+    """
+
+    def __init__(
+        self,
+        action_dim: int,
+        cond_dim: int,
+        down_dims: Sequence[int],
+        kernel_size: int = 5,
+        n_groups: int = 8,
+        time_embed_dim: int = 256,
+    ) -> None:
+        super().__init__()
+        self.time_encoder = nn.Sequential(
+            SinusoidalTimeEmbedding(time_embed_dim),
+            nn.Linear(time_embed_dim, 4 * time_embed_dim),
+            nn.Mish(),
+            nn.Linear(4 * time_embed_dim, time_embed_dim),
+        )
+        film_dim = time_embed_dim + cond_dim
+        widths = [action_dim, *down_dims]
+        levels = list(zip(widths[:-1], widths[1:], strict=True))
+        self.downsampling_factor = 2 ** (len(down_dims) - 1)
+
+        def block(i: int, o: int) -> ConditionalResidualBlock1d:
+            return ConditionalResidualBlock1d(i, o, film_dim, kernel_size, n_groups)
+
+        self.down = nn.ModuleList()
+        for level, (w_in, w_out) in enumerate(levels):
+            is_last = level == len(levels) - 1
+            self.down.append(
+                nn.ModuleList(
+                    [
+                        block(w_in, w_out),
+                        block(w_out, w_out),
+                        nn.Identity() if is_last else nn.Conv1d(w_out, w_out, 3, stride=2, padding=1),
+                    ]
+                )
+            )
+        self.mid = nn.ModuleList([block(down_dims[-1], down_dims[-1]), block(down_dims[-1], down_dims[-1])])
+        self.up = nn.ModuleList()
+        for w_in, w_out in reversed(levels[1:]):
+            # Input: the level's output concatenated with the skip connection of the same width.
+            self.up.append(
+                nn.ModuleList(
+                    [
+                        block(2 * w_out, w_in),
+                        block(w_in, w_in),
+                        nn.ConvTranspose1d(w_in, w_in, 4, stride=2, padding=1),
+                    ]
+                )
+            )
+        self.final = nn.Sequential(
+            Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
+            nn.Conv1d(down_dims[0], action_dim, 1),
+        )
+
+    def forward(self, x: Tensor, time: Tensor, cond: Tensor) -> Tensor:
+        """Args:
+            x: (B, H, D) action sequence.
+            time: (B,) time value, already scaled by the objective.
+            cond: (B, cond_dim) global condition.
+        Returns:
+            (B, H, D).
+        """
+        film = torch.cat([self.time_encoder(time), cond], dim=-1)
+        h = rearrange(x, "b h d -> b d h")
+        skips = []
+        for res1, res2, downsample in self.down:
+            h = res2(res1(h, film), film)
+            skips.append(h)
+            h = downsample(h)
+        for res in self.mid:
+            h = res(h, film)
+        # Up level i joins the skip of the same length: the deepest first; the full-length
+        # skip of level 0 is not joined (as in Diffusion Policy).
+        for (res1, res2, upsample), skip in zip(self.up, reversed(skips[1:]), strict=True):
+            h = torch.cat([h, skip], dim=1)
+            h = upsample(res2(res1(h, film), film))
+        return rearrange(self.final(h), "b d h -> b h d")

@@ -1,0 +1,235 @@
+"""Configuration of the PointFlowMatch policy (registered as ``--policy.type=pointflowmatch``)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import DiffuserSchedulerConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_pointflowmatch.flows import OBJECTIVES
+from lerobot_pointflowmatch.flows.schedules import SCHEDULES
+from lerobot_pointflowmatch.geometry.rotations import EE_DIM
+from lerobot_pointflowmatch.models.pointnet import NORMS
+
+OBS_POINTCLOUD = "observation.pointcloud"
+
+
+@PreTrainedConfig.register_subclass("pointflowmatch")
+@dataclass
+class PointFlowMatchConfig(PreTrainedConfig):
+    """PointFlowMatch (Chisari et al., CoRL 2024): a PointNet encodes the last ``n_obs_steps``
+    point clouds, and a conditional 1D U-Net trained by conditional flow matching generates
+    ``horizon`` future 10-D end-effector targets (xyz, rot6d, gripper open).
+
+    The defaults are the CPU preset (``configs/cpu.json``): small enough to train a useful
+    policy on 2 cores in minutes. ``configs/paper.json`` holds the paper's sizes.
+
+    Inputs: ``observation.state`` (S,) (the 10-D end-effector state) and
+    ``pointcloud_key`` (N, 3), or (N, 6) with colour when ``use_color``. Output: ``action`` (10,).
+
+    Observation and action structure:
+        n_obs_steps: frames of (state, cloud) history given to the policy (paper: 2).
+        horizon: future actions predicted per inference (paper: 32). Must be divisible by
+            ``2 ** (len(down_dims) - 1)`` because the U-Net halves the sequence per level.
+        n_action_steps: actions executed before predicting again (paper: 1, receding horizon).
+        frame_stride: dataset frames between consecutive observations and actions. The paper
+            subsamples 20 Hz demos by 3 (``frame_stride=3``); run the environment at
+            ``dataset_fps / frame_stride`` so that one control step spans one stride.
+        pointcloud_key: the observation key the policy reads the cloud from.
+        use_color: expect (N, 6) clouds, xyz then rgb.
+
+    Normalization (see README, "Normalization"):
+        normalization_mapping: LeRobot's per-feature-type modes. The point cloud is a STATE
+            feature for LeRobot, so it is min-max normalized with its own dataset statistics
+            (the workspace extent), like ``observation.state``.
+        min_normalization_range: statistics whose range (max - min, or std) is below this are
+            widened to it, so a dimension that never moves in the demos (a fixed orientation,
+            an always-open gripper) cannot turn float noise into huge normalized values.
+
+    Point-cloud encoder (PointNet without T-nets):
+        pointnet_point_dims: widths of the shared per-point MLP (paper: 64, 128, 1024).
+        pointnet_head_dims: widths of the head after max-pooling (paper: 512, 256).
+        pointnet_norm: "batch" (paper), "layer" (default: the same in train and eval mode, no
+            cross-process statistics under DDP) or "none".
+
+    Velocity network (conditional 1D U-Net with FiLM):
+        down_dims, kernel_size, n_groups: U-Net widths, temporal kernel, GroupNorm groups.
+        time_embed_dim: sinusoidal time embedding size (paper: 256).
+
+    Objective and inference:
+        objective: "cfm" (Euclidean conditional flow matching).
+        num_inference_steps: k Euler steps at inference; change it at eval time freely.
+        integration_schedule: "uniform" or "exponential" (steps shrink as exp(-decay i / k),
+            the reference implementation's choice).
+        schedule_decay: the exponential schedule's rate.
+        time_scale: the network sees ``t * time_scale`` (paper: 20).
+        loss_weight_xyz, loss_weight_rot6d, loss_weight_gripper: per-component weights of the
+            squared velocity error (paper: 10, 10, 1).
+        mask_loss_for_padding: ignore action steps past the episode end. Off by default:
+            LeRobot pads by repeating the last frame, which teaches the policy to stop.
+        gripper_range: the gripper action is clipped to this range after unnormalization.
+
+    EMA and optimization:
+        use_ema: keep an exponential moving average of the weights; it acts at inference and
+            is saved beside the trained weights (so resuming training is exact).
+        ema_half_life_steps: optimizer steps after which an old weight's share halves
+            (paper: 1000 batches). Early on the decay is capped at (1 + n) / (10 + n).
+        optimizer_*: AdamW preset; scheduler_*: cosine schedule with linear warm-up.
+    """
+
+    n_obs_steps: int = 2
+    horizon: int = 16
+    n_action_steps: int = 1
+    frame_stride: int = 1
+
+    pointcloud_key: str = OBS_POINTCLOUD
+    use_color: bool = False
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "STATE": NormalizationMode.MIN_MAX,
+            "ACTION": NormalizationMode.MIN_MAX,
+        }
+    )
+    min_normalization_range: float = 1e-2
+
+    pointnet_point_dims: tuple[int, ...] = (64, 128, 256)
+    pointnet_head_dims: tuple[int, ...] = (256, 128)
+    pointnet_norm: str = "layer"
+
+    down_dims: tuple[int, ...] = (64, 128, 256)
+    kernel_size: int = 5
+    n_groups: int = 8
+    time_embed_dim: int = 128
+
+    objective: str = "cfm"
+    num_inference_steps: int = 10
+    integration_schedule: str = "uniform"
+    schedule_decay: float = 4.0
+    time_scale: float = 20.0
+    loss_weight_xyz: float = 10.0
+    loss_weight_rot6d: float = 10.0
+    loss_weight_gripper: float = 1.0
+    mask_loss_for_padding: bool = False
+    gripper_range: tuple[float, float] = (0.0, 1.0)
+
+    use_ema: bool = True
+    ema_half_life_steps: float = 200.0
+
+    optimizer_lr: float = 5e-4
+    optimizer_betas: tuple[float, float] = (0.95, 0.999)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = 1e-6
+    optimizer_grad_clip_norm: float = 10.0
+    scheduler_name: str = "cosine"
+    scheduler_warmup_steps: int = 100
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        problems = []
+        factor = 2 ** (len(self.down_dims) - 1)
+        if self.horizon < 1 or self.horizon % factor:
+            problems.append(
+                f"horizon={self.horizon} is not compatible with down_dims={tuple(self.down_dims)}: "
+                f"the U-Net halves the sequence {len(self.down_dims) - 1} times, so horizon must be a "
+                f"positive multiple of {factor} (e.g. {factor * max(1, round(self.horizon / factor))})."
+            )
+        if not 1 <= self.n_action_steps <= self.horizon:
+            problems.append(f"n_action_steps={self.n_action_steps} must be in [1, horizon={self.horizon}].")
+        if self.n_obs_steps < 1:
+            problems.append(f"n_obs_steps={self.n_obs_steps} must be >= 1.")
+        if self.frame_stride < 1:
+            problems.append(f"frame_stride={self.frame_stride} must be >= 1.")
+        if self.objective not in OBJECTIVES:
+            problems.append(f"objective={self.objective!r} is unknown; choose one of {sorted(OBJECTIVES)}.")
+        if self.integration_schedule not in SCHEDULES:
+            problems.append(
+                f"integration_schedule={self.integration_schedule!r} is unknown; choose one of {SCHEDULES}."
+            )
+        if self.num_inference_steps < 1:
+            problems.append(f"num_inference_steps={self.num_inference_steps} must be >= 1.")
+        if self.pointnet_norm not in NORMS:
+            problems.append(f"pointnet_norm={self.pointnet_norm!r} is unknown; choose one of {NORMS}.")
+        bad_widths = [w for w in self.down_dims if w % self.n_groups]
+        if bad_widths:
+            problems.append(f"down_dims {bad_widths} are not divisible by n_groups={self.n_groups}.")
+        if self.time_embed_dim % 2:
+            problems.append(f"time_embed_dim={self.time_embed_dim} must be even.")
+        if not self.gripper_range[0] < self.gripper_range[1]:
+            problems.append(f"gripper_range={tuple(self.gripper_range)} must be (low, high) with low < high.")
+        if self.ema_half_life_steps <= 0:
+            problems.append(f"ema_half_life_steps={self.ema_half_life_steps} must be > 0.")
+        if problems:
+            raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))
+
+    @property
+    def point_dim(self) -> int:
+        """Channels per point: 3 (xyz) or 6 (xyz + rgb)."""
+        return 6 if self.use_color else 3
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return [-(self.n_obs_steps - 1 - i) * self.frame_stride for i in range(self.n_obs_steps)]
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return [i * self.frame_stride for i in range(self.horizon)]
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    def validate_features(self) -> None:
+        """Check the features the policy needs and drop inputs it does not use.
+
+        Dropping unused inputs (images, depth, ...) keeps them out of the data loader's
+        history queries and out of the normalizer.
+        """
+        inputs = self.input_features or {}
+        available = sorted(inputs)
+        state = inputs.get(OBS_STATE)
+        if state is None or len(state.shape) != 1:
+            raise ValueError(
+                f"PointFlowMatch needs '{OBS_STATE}' of shape (S,) among the inputs; got {available} "
+                f"(shape {None if state is None else tuple(state.shape)})."
+            )
+        cloud = inputs.get(self.pointcloud_key)
+        if cloud is None:
+            raise ValueError(
+                f"PointFlowMatch needs a point cloud '{self.pointcloud_key}' of shape (N, {self.point_dim}) "
+                f"among the inputs; got {available}. Set --policy.pointcloud_key if it lives elsewhere."
+            )
+        if len(cloud.shape) != 2 or cloud.shape[1] != self.point_dim:
+            raise ValueError(
+                f"'{self.pointcloud_key}' has shape {tuple(cloud.shape)}, expected (N, {self.point_dim}) "
+                f"({'xyz + rgb, use_color=True' if self.use_color else 'xyz, use_color=False'})."
+            )
+        action = (self.output_features or {}).get(ACTION)
+        if action is None or tuple(action.shape) != (EE_DIM,):
+            raise ValueError(
+                f"PointFlowMatch predicts a 10-D end-effector '{ACTION}' (xyz, rot6d, gripper); got "
+                f"{None if action is None else tuple(action.shape)}."
+            )
+        unused = [k for k in inputs if k not in (OBS_STATE, self.pointcloud_key)]
+        if unused:
+            logging.info("PointFlowMatch ignores the inputs %s.", unused)
+            self.input_features = {k: v for k, v in inputs.items() if k not in unused}
+        if cloud.type not in (FeatureType.STATE, FeatureType.ENV):
+            raise ValueError(f"'{self.pointcloud_key}' must be a numeric feature, got type {cloud.type}.")

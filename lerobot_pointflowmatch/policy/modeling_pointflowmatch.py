@@ -1,0 +1,283 @@
+"""PointFlowMatch policy: a thin LeRobot ``PreTrainedPolicy`` over :class:`PointFlowMatchModel`.
+
+The policy owns the public API (observation queues, receding-horizon execution, EMA,
+loading); the model owns the maths (encode the history, train and sample the flow).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections import deque
+
+import safetensors.torch
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.policies.utils import populate_queues
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor, nn
+
+from lerobot_pointflowmatch.flows import OBJECTIVES, FlowObjective
+from lerobot_pointflowmatch.geometry.rotations import EE_DIM, GRIPPER, ROT6D, XYZ
+from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
+from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
+from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.processor.checks import check_pointcloud
+
+
+def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
+    """The training objective named by ``config.objective``."""
+    if config.objective == "cfm":
+        return OBJECTIVES["cfm"](
+            time_scale=config.time_scale,
+            schedule=config.integration_schedule,
+            schedule_decay=config.schedule_decay,
+        )
+    raise ValueError(f"Unknown objective {config.objective!r}; choose one of {sorted(OBJECTIVES)}.")
+
+
+class PointFlowMatchModel(nn.Module):
+    """PointNet over each frame's cloud, concatenated with the state, conditions a 1D U-Net
+    velocity field over the action horizon.
+
+    All tensors are in normalized space.
+    """
+
+    def __init__(self, config: PointFlowMatchConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = PointNetEncoder(
+            in_dim=config.point_dim,
+            point_dims=config.pointnet_point_dims,
+            head_dims=config.pointnet_head_dims,
+            norm=config.pointnet_norm,
+        )
+        state_dim = config.robot_state_feature.shape[0]
+        self.cond_dim = config.n_obs_steps * (self.encoder.out_dim + state_dim)
+        self.velocity_net = ConditionalUnet1d(
+            action_dim=EE_DIM,
+            cond_dim=self.cond_dim,
+            down_dims=config.down_dims,
+            kernel_size=config.kernel_size,
+            n_groups=config.n_groups,
+            time_embed_dim=config.time_embed_dim,
+        )
+        self.objective = make_objective(config)
+        weights = torch.empty(EE_DIM)
+        weights[XYZ], weights[ROT6D], weights[GRIPPER] = (
+            config.loss_weight_xyz,
+            config.loss_weight_rot6d,
+            config.loss_weight_gripper,
+        )
+        self.register_buffer("loss_weights", weights, persistent=False)
+
+    def condition(self, state: Tensor, cloud: Tensor) -> Tensor:
+        """Encode the observation history into the global condition.
+
+        Args:
+            state: (B, T, S).
+            cloud: (B, T, N, C).
+        Returns:
+            (B, T * (E + S)).
+        """
+        features = torch.cat([self.encoder(cloud), state], dim=-1)  # (B, T, E + S)
+        return features.flatten(1)
+
+    def compute_loss(self, state: Tensor, cloud: Tensor, actions: Tensor, pad: Tensor | None = None):
+        """Weighted objective loss.
+
+        Args:
+            state: (B, T, S); cloud: (B, T, N, C); actions: (B, H, 10).
+            pad: optional (B, H) bool, True where the action is padding (masked out).
+        Returns:
+            The scalar loss and a dict of per-component losses for logging.
+        """
+        per_element = self.objective.loss(self.velocity_net, actions, self.condition(state, cloud))
+        if pad is not None:
+            per_element = per_element * (~pad)[..., None]
+        components = per_element.mean(dim=(0, 1))  # (10,)
+        loss = (components * self.loss_weights).sum() / self.loss_weights.sum()
+        info = {
+            "loss_xyz": components[XYZ].mean().item(),
+            "loss_rot6d": components[ROT6D].mean().item(),
+            "loss_gripper": components[GRIPPER].mean().item(),
+        }
+        return loss, info
+
+    @torch.no_grad()
+    def generate(
+        self, state: Tensor, cloud: Tensor, num_steps: int, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Sample action sequences.
+
+        Args:
+            state: (B, T, S); cloud: (B, T, N, C).
+            num_steps: k network evaluations.
+        Returns:
+            (B, horizon, 10) normalized actions.
+        """
+        cond = self.condition(state, cloud)
+        return self.objective.sample(
+            self.velocity_net, cond, (self.config.horizon, EE_DIM), num_steps, generator
+        )
+
+
+class PointFlowMatchPolicy(PreTrainedPolicy):
+    """PointFlowMatch as a LeRobot policy.
+
+    ``forward`` trains on batches of (B, T, ...) observation histories and (B, H, 10)
+    action chunks; ``select_action`` takes one frame per call, keeps the last
+    ``n_obs_steps`` frames, predicts ``horizon`` actions and executes the first
+    ``n_action_steps`` of them before predicting again.
+    """
+
+    config_class = PointFlowMatchConfig
+    name = "pointflowmatch"
+
+    def __init__(self, config: PointFlowMatchConfig, dataset_stats=None, **kwargs) -> None:
+        # dataset_stats is accepted for LeRobot's factory; normalization lives in the processors.
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = PointFlowMatchModel(config)
+        self.ema_model: PointFlowMatchModel | None = None
+        if config.use_ema:
+            self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+        # Persisted so that a resumed run continues the EMA warm-up where it stopped.
+        self.register_buffer("ema_num_updates", torch.zeros((), dtype=torch.long))
+        self.reset()
+
+    # ----------------------------------------------------------------- training
+    def get_optim_params(self):
+        return self.model.parameters()
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        state, cloud = self._history(batch)
+        if ACTION not in batch:
+            raise KeyError(f"Training batch has no '{ACTION}'; its keys are {sorted(batch)}.")
+        actions = batch[ACTION]
+        expected = (state.shape[0], self.config.horizon, EE_DIM)
+        if tuple(actions.shape) != expected:
+            raise ValueError(
+                f"'{ACTION}' has shape {tuple(actions.shape)}, expected (B, horizon, 10) = {expected}. "
+                "LeRobot builds the chunk from config.action_delta_indices: was the dataset made with "
+                "this config's delta_timestamps?"
+            )
+        pad = batch.get(f"{ACTION}_is_pad") if self.config.mask_loss_for_padding else None
+        loss, info = self.model.compute_loss(state, cloud, actions, pad)
+        return loss, info
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """EMA step; LeRobot's training loop calls it after every optimizer step."""
+        if self.ema_model is None:
+            return
+        n = int(self.ema_num_updates)
+        base = 0.5 ** (1.0 / self.config.ema_half_life_steps)
+        decay = min(base, (1 + n) / (10 + n))
+        for ema_param, param in zip(self.ema_model.parameters(), self.model.parameters(), strict=True):
+            ema_param.lerp_(param.detach(), 1.0 - decay)
+        for ema_buf, buf in zip(self.ema_model.buffers(), self.model.buffers(), strict=True):
+            ema_buf.copy_(buf)
+        self.ema_num_updates += 1
+
+    # ---------------------------------------------------------------- inference
+    def reset(self) -> None:
+        """Clear the observation and action queues; call at the start of every episode."""
+        self._queues = {
+            OBS_STATE: deque(maxlen=self.config.n_obs_steps),
+            self.config.pointcloud_key: deque(maxlen=self.config.n_obs_steps),
+        }
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+
+    @property
+    def inference_model(self) -> PointFlowMatchModel:
+        """The EMA weights when EMA is on, else the trained weights."""
+        return self.ema_model if self.ema_model is not None else self.model
+
+    @torch.no_grad()
+    def predict_action_chunk(
+        self, batch: dict[str, Tensor], generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Add one observation frame to the history and predict a full chunk.
+
+        Args:
+            batch: ``observation.state`` (B, S) and the cloud (B, N, C), normalized.
+            generator: optional RNG for the initial noise.
+        Returns:
+            (B, horizon, 10) normalized actions.
+        """
+        self._observe(batch)
+        history = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items()}
+        state, cloud = self._history(history)
+        return self.inference_model.generate(state, cloud, self.config.num_inference_steps, generator)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
+        """One frame in, one (B, 10) normalized action out (receding horizon)."""
+        if not self._action_queue:
+            chunk = self.predict_action_chunk(batch, generator)
+            self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
+        else:
+            self._observe(batch)
+        return self._action_queue.popleft()
+
+    # ------------------------------------------------------------------ helpers
+    def _observe(self, batch: dict[str, Tensor]) -> None:
+        key = self.config.pointcloud_key
+        for k in (OBS_STATE, key):
+            if k not in batch:
+                raise KeyError(f"Observation has no '{k}'; its keys are {sorted(batch)}.")
+        check_pointcloud(batch[key], self.config.point_dim, key, ndim=(3,))
+        if batch[OBS_STATE].ndim != 2:
+            raise ValueError(f"'{OBS_STATE}' has shape {tuple(batch[OBS_STATE].shape)}, expected (B, S).")
+        populate_queues(self._queues, {OBS_STATE: batch[OBS_STATE], key: batch[key]})
+
+    def _history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """Validated (B, T, S) state and (B, T, N, C) cloud from a history batch."""
+        key, n_obs = self.config.pointcloud_key, self.config.n_obs_steps
+        for k in (OBS_STATE, key):
+            if k not in batch:
+                raise KeyError(f"Batch has no '{k}'; its keys are {sorted(batch)}.")
+        state, cloud = batch[OBS_STATE], batch[key]
+        state_dim = self.config.robot_state_feature.shape[0]
+        if state.ndim != 3 or state.shape[1:] != (n_obs, state_dim):
+            raise ValueError(
+                f"'{OBS_STATE}' has shape {tuple(state.shape)}, expected (B, n_obs_steps, S) = "
+                f"(B, {n_obs}, {state_dim})."
+            )
+        check_pointcloud(cloud, self.config.point_dim, key, ndim=(4,))
+        if cloud.shape[:2] != state.shape[:2]:
+            raise ValueError(
+                f"'{key}' has shape {tuple(cloud.shape)} but '{OBS_STATE}' has {tuple(state.shape)}: "
+                "batch and time dimensions must match."
+            )
+        if not bool(torch.isfinite(state).all()):
+            raise ValueError(f"'{OBS_STATE}' contains NaN or infinite values.")
+        return state, cloud
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """Load weights, failing loudly on a mismatch (LeRobot only logs missing keys).
+
+        A checkpoint without EMA weights seeds the EMA from the trained weights; EMA weights
+        are ignored when EMA is switched off.
+        """
+        state = safetensors.torch.load_file(model_file, device=map_location)
+        if model.ema_model is None:
+            state = {k: v for k, v in state.items() if not k.startswith("ema_model.")}
+        elif not any(k.startswith("ema_model.") for k in state):
+            logging.warning("Checkpoint has no EMA weights; starting the EMA from the trained weights.")
+            state.update(
+                {f"ema_model.{k[len('model.') :]}": v for k, v in state.items() if k.startswith("model.")}
+            )
+        missing, unexpected = model.load_state_dict(state, strict=False)
+        if missing or unexpected:
+            raise RuntimeError(
+                f"Checkpoint {model_file} does not match this PointFlowMatch config: "
+                f"missing {missing[:8]}{'...' if len(missing) > 8 else ''}, "
+                f"unexpected {unexpected[:8]}{'...' if len(unexpected) > 8 else ''}. "
+                "Were the architecture fields of config.json changed?"
+            )
+        model.to(map_location)
+        return model

@@ -1,0 +1,115 @@
+"""Pre- and post-processing pipelines of the PointFlowMatch policy.
+
+LeRobot's four standard steps are kept under their standard names, because lerobot-eval
+overrides ``device_processor`` and ``rename_observations_processor`` and fine-tuning
+overrides ``normalizer_processor`` and ``unnormalizer_processor``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.processor import (
+    AddBatchDimensionProcessorStep,
+    DeviceProcessorStep,
+    NormalizerProcessorStep,
+    PolicyAction,
+    PolicyProcessorPipeline,
+    RenameObservationsProcessorStep,
+    UnnormalizerProcessorStep,
+)
+from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+from lerobot.utils.constants import POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
+
+from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep, PointCloudInputStep
+
+
+def widen_small_ranges(
+    stats: dict[str, dict[str, Any]], keys: list[str], min_range: float
+) -> dict[str, dict[str, Any]]:
+    """Widen min/max ranges and std below ``min_range``, per dimension, around their centre.
+
+    A dimension that is constant in the demos (an orientation that never changes, a gripper
+    that is always open) otherwise gets a normalization denominator of ~1e-8, and any float
+    noise at run time becomes a huge input.
+
+    Args:
+        stats: LeRobot dataset statistics, ``{key: {"min": ..., "max": ..., "std": ...}}``.
+        keys: the features to widen.
+        min_range: the smallest allowed range.
+    Returns:
+        A copy of ``stats`` with widened entries for ``keys``.
+    """
+    out = {key: dict(value) for key, value in stats.items()}
+    for key in keys:
+        if key not in out:
+            continue
+        entry = out[key]
+        if "min" in entry and "max" in entry:
+            lo, hi = np.asarray(entry["min"], dtype=np.float64), np.asarray(entry["max"], dtype=np.float64)
+            centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, min_range / 2)
+            entry["min"], entry["max"] = centre - half, centre + half
+        if "std" in entry:
+            entry["std"] = np.maximum(np.asarray(entry["std"], dtype=np.float64), min_range)
+    return out
+
+
+def make_pointflowmatch_pre_post_processors(
+    config: PointFlowMatchConfig,
+    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
+) -> tuple[
+    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
+    PolicyProcessorPipeline[PolicyAction, PolicyAction],
+]:
+    """Build the pipelines.
+
+    Pre-processing: rename keys -> bring the cloud to (B, N, C) at the policy's key and
+    reject bad clouds -> add a batch dimension -> move to the device -> normalize state,
+    cloud and action (min-max with the dataset's statistics, small ranges widened).
+
+    Post-processing: unnormalize the action -> orthonormalize rot6d and clip the gripper ->
+    move to the CPU.
+    """
+    features = {**config.input_features, **config.output_features}
+    if dataset_stats is not None:
+        dataset_stats = widen_small_ranges(
+            {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()},
+            list(features),
+            config.min_normalization_range,
+        )
+    input_steps = [
+        RenameObservationsProcessorStep(rename_map={}),
+        PointCloudInputStep(pointcloud_key=config.pointcloud_key, point_dim=config.point_dim),
+        AddBatchDimensionProcessorStep(),
+        DeviceProcessorStep(device=config.device),
+        NormalizerProcessorStep(
+            features=features, norm_map=config.normalization_mapping, stats=dataset_stats
+        ),
+    ]
+    output_steps = [
+        UnnormalizerProcessorStep(
+            features=config.output_features, norm_map=config.normalization_mapping, stats=dataset_stats
+        ),
+        EndEffectorActionStep(gripper_range=tuple(config.gripper_range)),
+        DeviceProcessorStep(device="cpu"),
+    ]
+    return (
+        PolicyProcessorPipeline[dict[str, Any], dict[str, Any]](
+            steps=input_steps, name=POLICY_PREPROCESSOR_DEFAULT_NAME
+        ),
+        PolicyProcessorPipeline[PolicyAction, PolicyAction](
+            steps=output_steps,
+            name=POLICY_POSTPROCESSOR_DEFAULT_NAME,
+            to_transition=policy_action_to_transition,
+            to_output=transition_to_policy_action,
+        ),
+    )
+
+
+def _to_numpy(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return value.detach().cpu().numpy()
+    return value

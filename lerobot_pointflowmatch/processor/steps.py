@@ -1,0 +1,81 @@
+"""Processor steps of the PointFlowMatch pipelines."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from lerobot.configs.types import PipelineFeatureType, PolicyFeature
+from lerobot.processor import ObservationProcessorStep, PolicyActionProcessorStep, ProcessorStepRegistry
+from torch import Tensor
+
+from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, orthonormalize_rot6d
+from lerobot_pointflowmatch.processor.checks import check_pointcloud
+
+
+@ProcessorStepRegistry.register(name="pointflowmatch_pointcloud_input")
+@dataclass
+class PointCloudInputStep(ObservationProcessorStep):
+    """Bring the point cloud to the policy's key and layout, and reject bad clouds early.
+
+    A single unbatched cloud (N, C) gets a batch dimension (LeRobot's batching step only
+    knows states and images). NaN or infinite points, an empty cloud, a wrong channel count
+    or a missing key raise a ValueError/KeyError that names the problem.
+
+    Attributes:
+        pointcloud_key: where the policy reads the cloud.
+        point_dim: expected channels per point (3, or 6 with colour).
+    """
+
+    pointcloud_key: str = "observation.pointcloud"
+    point_dim: int = 3
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        if self.pointcloud_key not in observation:
+            raise KeyError(
+                f"The observation has no point cloud at '{self.pointcloud_key}'; "
+                f"its keys are {sorted(observation)}."
+            )
+        cloud = torch.as_tensor(observation[self.pointcloud_key])
+        if cloud.ndim == 2:
+            cloud = cloud.unsqueeze(0)
+        check_pointcloud(cloud, self.point_dim, self.pointcloud_key)
+        observation[self.pointcloud_key] = cloud
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {"pointcloud_key": self.pointcloud_key, "point_dim": self.point_dim}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
+@ProcessorStepRegistry.register(name="pointflowmatch_end_effector_action")
+@dataclass
+class EndEffectorActionStep(PolicyActionProcessorStep):
+    """Make unnormalized 10-D actions valid end-effector targets.
+
+    Rot6d is Gram-Schmidt orthonormalized (the network regresses it in Euclidean space)
+    and the gripper is clipped to ``gripper_range``. Works on (..., 10).
+    """
+
+    gripper_range: tuple[float, float] = field(default=(0.0, 1.0))
+
+    def action(self, action: Tensor) -> Tensor:
+        if action.shape[-1] != 10:
+            raise ValueError(f"Expected 10-D end-effector actions, got shape {tuple(action.shape)}.")
+        out = action.clone()
+        out[..., ROT6D] = orthonormalize_rot6d(action[..., ROT6D])
+        out[..., GRIPPER] = action[..., GRIPPER].clamp(*self.gripper_range)
+        return out
+
+    def get_config(self) -> dict[str, Any]:
+        return {"gripper_range": list(self.gripper_range)}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
