@@ -1,0 +1,111 @@
+"""Shared helpers: tiny configs and in-memory batches built from the synthetic task.
+
+The batches are built the way LeRobot's data loader builds them (history and chunk
+indices clamped to the episode, which repeats the first/last frame), without writing a
+dataset, so the model tests stay fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
+from lerobot_pointflowmatch import make_pointflowmatch_pre_post_processors as make_processors
+from lerobot_pointflowmatch.data.synthetic import synthetic_episode
+
+N_POINTS = 128
+
+
+def tiny_config(n_points: int = N_POINTS, **overrides) -> PointFlowMatchConfig:
+    """A config small enough to train in seconds, with features set."""
+    defaults = dict(
+        device="cpu",
+        horizon=8,
+        down_dims=(32, 64, 128),
+        pointnet_point_dims=(32, 64, 128),
+        pointnet_head_dims=(64, 64),
+        time_embed_dim=32,
+        num_inference_steps=8,
+        optimizer_lr=1e-3,
+        ema_half_life_steps=20,
+    )
+    config = PointFlowMatchConfig(**(defaults | overrides))
+    config.input_features = {
+        "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
+        "observation.pointcloud": PolicyFeature(FeatureType.STATE, (n_points, config.point_dim)),
+    }
+    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
+    return config
+
+
+def episode_samples(seeds, config: PointFlowMatchConfig, n_points: int = N_POINTS) -> dict[str, torch.Tensor]:
+    """Every frame of every episode as a training sample.
+
+    Returns:
+        ``observation.state`` (M, T, 10), ``observation.pointcloud`` (M, T, N, 3),
+        ``action`` (M, H, 10), ``frame`` (M,) and ``episode`` (M,).
+    """
+    out = {k: [] for k in ("observation.state", "observation.pointcloud", "action", "frame", "episode")}
+    obs_offsets = np.array(config.observation_delta_indices)
+    act_offsets = np.array(config.action_delta_indices)
+    for episode, seed in enumerate(seeds):
+        data = synthetic_episode(seed, n_points)
+        length = len(data["action"])
+        for t in range(length):
+            obs_idx = np.clip(t + obs_offsets, 0, length - 1)
+            act_idx = np.clip(t + act_offsets, 0, length - 1)
+            out["observation.state"].append(data["observation.state"][obs_idx])
+            out["observation.pointcloud"].append(data["observation.pointcloud"][obs_idx])
+            out["action"].append(data["action"][act_idx])
+            out["frame"].append(t)
+            out["episode"].append(episode)
+    return {k: torch.as_tensor(np.stack(v)) for k, v in out.items()}
+
+
+def stats_of(samples: dict[str, torch.Tensor]) -> dict[str, dict[str, np.ndarray]]:
+    """Per-channel min/max/mean/std like LeRobot's dataset statistics."""
+    stats = {}
+    for key in ("observation.state", "observation.pointcloud", "action"):
+        flat = samples[key].reshape(-1, samples[key].shape[-1]).double().numpy()
+        stats[key] = {
+            "min": flat.min(0),
+            "max": flat.max(0),
+            "mean": flat.mean(0),
+            "std": flat.std(0),
+        }
+    return stats
+
+
+def train(policy: PointFlowMatchPolicy, batches: dict[str, torch.Tensor], steps: int, batch_size: int, seed: int = 0):
+    """Plain AdamW loop over normalized samples, with the policy's EMA hook."""
+    torch.manual_seed(seed)
+    optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=policy.config.optimizer_lr)
+    n = batches["action"].shape[0]
+    policy.train()
+    losses = []
+    for _ in range(steps):
+        idx = torch.randint(0, n, (batch_size,))
+        loss, _ = policy.forward({k: v[idx] for k, v in batches.items()})
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        policy.update()
+        losses.append(loss.item())
+    policy.eval()
+    return losses
+
+
+def build(config: PointFlowMatchConfig, samples: dict[str, torch.Tensor]):
+    """Policy and processors with statistics from ``samples``."""
+    torch.manual_seed(0)
+    policy = PointFlowMatchPolicy(config)
+    pre, post = make_processors(config, stats_of(samples))
+    return policy, pre, post
+
+
+@pytest.fixture
+def tiny():
+    return tiny_config()
