@@ -1,0 +1,117 @@
+"""lerobot-train, as a user runs it, on a dataset the project generates."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
+from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+N_POINTS = 64
+
+
+def lerobot_train() -> str:
+    """The lerobot-train of this interpreter's environment (it may not be on PATH)."""
+    beside = Path(sys.executable).with_name("lerobot-train")
+    exe = str(beside) if beside.exists() else shutil.which("lerobot-train")
+    assert exe, "lerobot-train not found: is lerobot installed in this environment?"
+    return exe
+
+
+@pytest.fixture(scope="module")
+def dataset_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("data") / "reach"
+    write_synthetic_dataset(root, num_episodes=4, n_points=N_POINTS, seed=0)
+    return root
+
+
+def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    result = subprocess.run([lerobot_train(), *args], cwd=cwd, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, f"lerobot-train failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
+    return result
+
+
+def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path):
+    out = tmp_path / "run"
+    run_train(
+        [
+            "--policy.type=pointflowmatch",
+            "--dataset.repo_id=local/pfm_synthetic_reach",
+            f"--dataset.root={dataset_root}",
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false",
+            "--policy.horizon=8",
+            "--policy.down_dims=[32,64,128]",
+            "--steps=20",
+            "--batch_size=4",
+            "--save_freq=20",
+            "--log_freq=10",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            f"--output_dir={out}",
+        ],
+        cwd=tmp_path,
+    )
+    model_dir = out / "checkpoints" / "000020" / "pretrained_model"
+    files = {p.name for p in model_dir.iterdir()}
+    assert {"config.json", "model.safetensors", "train_config.json"} <= files
+    assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= files
+    config = json.loads((model_dir / "config.json").read_text())
+    assert config["type"] == "pointflowmatch" and config["horizon"] == 8
+
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_pointflowmatch import PointFlowMatchPolicy
+
+    policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
+    assert int(policy.ema_num_updates) == 20
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
+    obs = {"observation.state": torch.zeros(10), "observation.pointcloud": torch.rand(N_POINTS, 3) * 0.3}
+    actions = []
+    for _ in range(2):
+        policy.reset()
+        torch.manual_seed(5)
+        actions.append(post(policy.select_action(pre(dict(obs)))))
+    assert bool(torch.isfinite(actions[0]).all())
+    torch.testing.assert_close(actions[0], actions[1], atol=0, rtol=0)
+
+    # Save again and reload: the same actions for the same seed.
+    again = tmp_path / "again"
+    policy.save_pretrained(again)
+    pre.save_pretrained(again)
+    post.save_pretrained(again)
+    reloaded = PointFlowMatchPolicy.from_pretrained(again).eval()
+    pre2, post2 = make_pre_post_processors(reloaded.config, pretrained_path=str(again))
+    reloaded.reset()
+    torch.manual_seed(5)
+    torch.testing.assert_close(post2(reloaded.select_action(pre2(dict(obs)))), actions[0], atol=0, rtol=0)
+
+
+def test_config_file_preset_with_overrides(dataset_root, tmp_path):
+    out = tmp_path / "run"
+    run_train(
+        [
+            f"--config_path={REPO / 'configs' / 'cpu.json'}",
+            "--dataset.repo_id=local/pfm_synthetic_reach",
+            f"--dataset.root={dataset_root}",
+            "--steps=2",
+            "--batch_size=2",
+            "--num_workers=0",
+            f"--output_dir={out}",
+        ],
+        cwd=tmp_path,
+    )
+    config = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
+    preset = json.loads((REPO / "configs" / "cpu.json").read_text())["policy"]
+    assert config["down_dims"] == preset["down_dims"] and config["horizon"] == preset["horizon"]
