@@ -79,7 +79,9 @@ def stats_of(samples: dict[str, torch.Tensor]) -> dict[str, dict[str, np.ndarray
     return stats
 
 
-def train(policy: PointFlowMatchPolicy, batches: dict[str, torch.Tensor], steps: int, batch_size: int, seed: int = 0):
+def train(
+    policy: PointFlowMatchPolicy, batches: dict[str, torch.Tensor], steps: int, batch_size: int, seed: int = 0
+):
     """Plain AdamW loop over normalized samples, with the policy's EMA hook."""
     torch.manual_seed(seed)
     optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=policy.config.optimizer_lr)

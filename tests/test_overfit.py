@@ -62,4 +62,6 @@ def test_fits_a_target_only_the_cloud_reveals():
         f"mean chunk {mean_error * 100:.2f} cm"
     )
     assert with_cloud < 0.025, f"did not fit: {with_cloud * 100:.2f} cm"
-    assert shuffled > 2.5 * with_cloud, f"shuffled clouds not clearly worse: {shuffled:.4f} vs {with_cloud:.4f}"
+    assert shuffled > 2.5 * with_cloud, (
+        f"shuffled clouds not clearly worse: {shuffled:.4f} vs {with_cloud:.4f}"
+    )

@@ -45,7 +45,9 @@ def test_select_action_is_a_valid_end_effector_target(trained):
     assert actions.shape == (4, 1, 10)
     assert bool(torch.isfinite(actions).all())
     matrix = rot6d_to_matrix(actions[..., 3:9])
-    torch.testing.assert_close(matrix.transpose(-1, -2) @ matrix, torch.eye(3).expand_as(matrix), atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        matrix.transpose(-1, -2) @ matrix, torch.eye(3).expand_as(matrix), atol=1e-5, rtol=0
+    )
     torch.testing.assert_close(actions[..., 3:9], matrix[..., :, :2].transpose(-1, -2).flatten(-2))
     assert bool(((actions[..., 9] >= 0) & (actions[..., 9] <= 1)).all())
 
@@ -98,7 +100,9 @@ def test_save_and_reload_reproduces_actions(trained, tmp_path):
     policy.save_pretrained(tmp_path)
     pre.save_pretrained(tmp_path)
     post.save_pretrained(tmp_path)
-    assert {"config.json", "model.safetensors", "policy_preprocessor.json"} <= {p.name for p in tmp_path.iterdir()}
+    assert {"config.json", "model.safetensors", "policy_preprocessor.json"} <= {
+        p.name for p in tmp_path.iterdir()
+    }
 
     from lerobot.policies.factory import make_pre_post_processors
 
@@ -166,7 +170,9 @@ def test_wrong_point_dimension_is_named(trained):
     with pytest.raises(ValueError, match="6 channels per point.*expects 3"):
         pre(obs)
     with pytest.raises(ValueError, match="6 channels per point"):
-        policy.select_action({"observation.state": torch.zeros(1, 10), "observation.pointcloud": torch.zeros(1, 5, 6)})
+        policy.select_action(
+            {"observation.state": torch.zeros(1, 10), "observation.pointcloud": torch.zeros(1, 5, 6)}
+        )
 
 
 def test_missing_key_is_named(trained):
@@ -226,9 +232,9 @@ def test_features_are_checked():
     with pytest.raises(ValueError, match="needs a point cloud 'observation.pointcloud'"):
         PointFlowMatchPolicy(config)
     config = tiny_config()
-    config.input_features["observation.pointcloud"] = config.input_features["observation.pointcloud"].__class__(
-        config.input_features["observation.pointcloud"].type, (N_POINTS, 6)
-    )
+    config.input_features["observation.pointcloud"] = config.input_features[
+        "observation.pointcloud"
+    ].__class__(config.input_features["observation.pointcloud"].type, (N_POINTS, 6))
     with pytest.raises(ValueError, match="expected \\(N, 3\\)"):
         PointFlowMatchPolicy(config)
 

@@ -98,14 +98,14 @@ class PointFlowMatchConfig(PreTrainedConfig):
     )
     min_normalization_range: float = 1e-2
 
-    pointnet_point_dims: tuple[int, ...] = (64, 128, 256)
-    pointnet_head_dims: tuple[int, ...] = (256, 128)
+    pointnet_point_dims: tuple[int, ...] = (64, 128, 128)
+    pointnet_head_dims: tuple[int, ...] = (128, 64)
     pointnet_norm: str = "layer"
 
-    down_dims: tuple[int, ...] = (64, 128, 256)
+    down_dims: tuple[int, ...] = (32, 64, 128)
     kernel_size: int = 5
     n_groups: int = 8
-    time_embed_dim: int = 128
+    time_embed_dim: int = 64
 
     objective: str = "cfm"
     num_inference_steps: int = 10
@@ -121,7 +121,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
     use_ema: bool = True
     ema_half_life_steps: float = 200.0
 
-    optimizer_lr: float = 5e-4
+    optimizer_lr: float = 1e-3
     optimizer_betas: tuple[float, float] = (0.95, 0.999)
     optimizer_eps: float = 1e-8
     optimizer_weight_decay: float = 1e-6

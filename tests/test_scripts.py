@@ -1,0 +1,60 @@
+"""The console scripts: pfm-synthetic and pfm-quickstart (the README's main job)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lerobot_pointflowmatch.scripts import make_synthetic, quickstart
+
+
+def test_pfm_synthetic_writes_and_refuses_to_overwrite(tmp_path, capsys):
+    root = tmp_path / "reach"
+    make_synthetic.main(["--root", str(root), "--num-episodes", "2", "--points", "32"])
+    assert "wrote 2 episodes, 48 frames" in capsys.readouterr().out
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["features"]["observation.pointcloud"]["shape"] == [32, 3]
+    marker = root / "meta" / "info.json"
+    before = marker.stat().st_mtime_ns
+    with pytest.raises(SystemExit, match="already exists"):
+        make_synthetic.main(["--root", str(root), "--num-episodes", "2", "--points", "32"])
+    assert marker.stat().st_mtime_ns == before
+    make_synthetic.main(["--root", str(root), "--num-episodes", "1", "--points", "32", "--overwrite"])
+    assert json.loads(marker.read_text())["total_episodes"] == 1
+
+
+def test_quickstart_refuses_existing_output_and_unknown_flags(tmp_path):
+    (tmp_path / "keep.txt").write_text("user data")
+    with pytest.raises(SystemExit, match="already exists"):
+        quickstart.main(["--output-dir", str(tmp_path)])
+    assert (tmp_path / "keep.txt").read_text() == "user data"
+    with pytest.raises(SystemExit, match="unknown arguments"):
+        quickstart.main(["--output-dir", str(tmp_path / "new"), "--dataset.root=x"])
+
+
+@pytest.mark.slow
+def test_quickstart_end_to_end_tiny(tmp_path, capsys):
+    run = tmp_path / "run"
+    quickstart.main(
+        [
+            "--output-dir", str(run),
+            "--num-episodes", "3",
+            "--points", "64",
+            "--steps", "10",
+            "--batch-size", "8",
+            "--eval-episodes", "2",
+            "--policy.horizon=8",
+        ]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    assert "success rate:" in out and "checkpoint:" in out
+    summary = json.loads((run / "eval_info.json").read_text())
+    assert summary["eval_episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
+    assert (run / "train" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").exists()
+    assert (
+        json.loads((run / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())[
+            "horizon"
+        ]
+        == 8
+    )
