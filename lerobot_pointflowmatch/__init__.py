@@ -1,10 +1,13 @@
 """PointFlowMatch: point-cloud manipulation policies by conditional flow matching, for LeRobot.
 
 Importing this package registers the ``pointflowmatch`` policy type and its processor
-steps with LeRobot.
+steps with LeRobot, the ``panda_pointcloud`` environment config, and the gymnasium ids
+``lerobot_pointflowmatch/Panda<Task>-v0`` (MuJoCo loads only when an env is made).
 """
 
 from lerobot_pointflowmatch import processor  # noqa: F401  (registers processor steps)
+from lerobot_pointflowmatch.envs import configs as _env_configs  # noqa: F401  (registers panda_pointcloud)
+from lerobot_pointflowmatch.envs import registration as _env_registration  # noqa: F401  (gym ids)
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 from lerobot_pointflowmatch.policy.modeling_pointflowmatch import PointFlowMatchPolicy
 from lerobot_pointflowmatch.policy.processor_pointflowmatch import make_pointflowmatch_pre_post_processors

@@ -183,6 +183,21 @@ def test_missing_key_is_named(trained):
         policy.forward({"observation.pointcloud": torch.zeros(2, 2, 5, 3), "action": torch.zeros(2, 8, 10)})
 
 
+def test_cloud_from_an_environment_state_key_is_mapped(trained):
+    """lerobot-eval on LeRobot 0.4.4 passes an env's cloud as observation.environment_state."""
+    policy, pre, post, _ = trained
+    cloud = torch.rand(N_POINTS, 3) * 0.3
+    state = torch.zeros(10)
+    actions = []
+    for key in ("observation.pointcloud", "observation.environment_state"):
+        policy.reset()
+        torch.manual_seed(0)
+        batch = pre({"observation.state": state, key: cloud})
+        assert "observation.pointcloud" in batch and "observation.environment_state" not in batch
+        actions.append(post(policy.select_action(batch)))
+    torch.testing.assert_close(actions[0], actions[1], atol=0, rtol=0)
+
+
 def test_nan_and_empty_clouds_are_named(trained):
     _, pre, _, _ = trained
     cloud = torch.zeros(N_POINTS, 3)

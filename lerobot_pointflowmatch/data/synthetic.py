@@ -139,12 +139,18 @@ def synthetic_episode(seed: int, n_points: int, task: ReachTask = ReachTask()) -
     return {"observation.state": states, "observation.pointcloud": clouds, "action": actions}
 
 
-def dataset_features(n_points: int) -> dict[str, dict]:
-    """LeRobotDataset feature spec of the synthetic (and simulator) demos."""
+def dataset_features(n_points: int, point_dim: int = 3) -> dict[str, dict]:
+    """LeRobotDataset feature spec of the synthetic (and simulator) demos: 10-D state and
+    action, and an (n_points, point_dim) cloud (xyz, or xyz + rgb)."""
     ee_names = ["x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper_open"]
+    channels = "xyz" if point_dim == 3 else "xyzrgb"
     return {
         "observation.state": {"dtype": "float32", "shape": (EE_DIM,), "names": ee_names},
-        "observation.pointcloud": {"dtype": "float32", "shape": (n_points, 3), "names": ["points", "xyz"]},
+        "observation.pointcloud": {
+            "dtype": "float32",
+            "shape": (n_points, point_dim),
+            "names": ["points", channels],
+        },
         "action": {"dtype": "float32", "shape": (EE_DIM,), "names": ee_names},
     }
 

@@ -23,20 +23,30 @@ class PointCloudInputStep(ObservationProcessorStep):
     knows states and images). NaN or infinite points, an empty cloud, a wrong channel count
     or a missing key raise a ValueError/KeyError that names the problem.
 
+    When the cloud is not at ``pointcloud_key`` it is moved there from the first of
+    ``source_keys`` present: LeRobot 0.4.4's lerobot-eval passes an environment's cloud only
+    as ``observation.environment_state``.
+
     Attributes:
         pointcloud_key: where the policy reads the cloud.
         point_dim: expected channels per point (3, or 6 with colour).
+        source_keys: other keys the cloud may arrive under, in order of preference.
     """
 
     pointcloud_key: str = "observation.pointcloud"
     point_dim: int = 3
+    source_keys: tuple[str, ...] = ("observation.environment_state",)
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         if self.pointcloud_key not in observation:
-            raise KeyError(
-                f"The observation has no point cloud at '{self.pointcloud_key}'; "
-                f"its keys are {sorted(observation)}."
-            )
+            source = next((k for k in self.source_keys if k in observation), None)
+            if source is None:
+                raise KeyError(
+                    f"The observation has no point cloud at '{self.pointcloud_key}' (nor at "
+                    f"{list(self.source_keys)}); its keys are {sorted(observation)}."
+                )
+            observation = dict(observation)
+            observation[self.pointcloud_key] = observation.pop(source)
         cloud = torch.as_tensor(observation[self.pointcloud_key])
         if cloud.ndim == 2:
             cloud = cloud.unsqueeze(0)
@@ -45,7 +55,11 @@ class PointCloudInputStep(ObservationProcessorStep):
         return observation
 
     def get_config(self) -> dict[str, Any]:
-        return {"pointcloud_key": self.pointcloud_key, "point_dim": self.point_dim}
+        return {
+            "pointcloud_key": self.pointcloud_key,
+            "point_dim": self.point_dim,
+            "source_keys": list(self.source_keys),
+        }
 
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]

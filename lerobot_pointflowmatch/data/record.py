@@ -1,0 +1,159 @@
+"""Record scripted-expert demos of a Panda task as a LeRobotDataset v3.
+
+The demos are rolled out in the same environment (same cameras, crop and sampling) the
+policy is evaluated in, so the training clouds and the evaluation clouds come from one code
+path. Each frame stores ``observation.state`` (the measured 10-D end-effector state),
+``observation.pointcloud`` (N, 3 or 6), ``action`` (the expert's 10-D target for that tick)
+and, with ``image_cameras``, ``observation.images.<camera>`` RGB images. Only successful
+episodes are kept.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_pointflowmatch.data.synthetic import dataset_features
+
+
+@dataclass
+class RecordSummary:
+    """What a recording produced."""
+
+    root: Path
+    task: str
+    episodes_kept: int
+    episodes_tried: int
+    frames: int
+    size_mb: float
+    seconds: float
+
+    def __str__(self) -> str:
+        return (
+            f"{self.task}: kept {self.episodes_kept}/{self.episodes_tried} successful episodes, "
+            f"{self.frames} frames, {self.size_mb:.1f} MB at {self.root} ({self.seconds:.0f} s)"
+        )
+
+
+def folder_size_mb(path: Path) -> float:
+    return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file()) / 1e6
+
+
+def record_dataset(
+    root: str | Path,
+    task: str,
+    num_episodes: int,
+    repo_id: str | None = None,
+    seed: int = 0,
+    env_kwargs: dict | None = None,
+    max_attempts: int | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> RecordSummary:
+    """Roll the task's expert out and write the successful episodes.
+
+    Episode attempt ``i`` resets the environment with seed ``seed + i``; failed attempts are
+    dropped and the next seed is tried, up to ``max_attempts`` (default 2 * num_episodes).
+
+    Args:
+        root: the dataset folder; must not exist unless ``overwrite``.
+        task: a task name (``open_drawer``, ...).
+        num_episodes: successful episodes to keep.
+        repo_id: the dataset's id (default ``local/pfm_<task>``).
+        env_kwargs: :class:`PandaPointCloudEnv` arguments (cameras, num_points, image_cameras, ...).
+    Returns:
+        A :class:`RecordSummary`.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from tqdm import tqdm
+
+    from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
+
+    root = Path(root)
+    if num_episodes < 1:
+        raise ValueError(f"num_episodes must be >= 1, got {num_episodes}.")
+    if root.exists():
+        if not overwrite:
+            raise FileExistsError(f"{root} already exists; pass overwrite=True (--overwrite) to replace it.")
+        shutil.rmtree(root)
+    env = PandaPointCloudEnv(task, **(env_kwargs or {}))
+    features = dataset_features(env.num_points, point_dim=6 if env.use_color else 3)
+    height, width = _image_size(env)
+    for camera in env.image_cameras:
+        features[f"observation.images.{camera}"] = {
+            "dtype": "image",
+            "shape": (height, width, 3),
+            "names": ["height", "width", "channels"],
+        }
+    start = time.perf_counter()
+    dataset = LeRobotDataset.create(
+        repo_id=repo_id or f"local/pfm_{task}",
+        fps=int(round(env.metadata["render_fps"])),
+        features=features,
+        root=root,
+        use_videos=False,
+        image_writer_threads=4 if env.image_cameras else 0,
+    )
+    max_attempts = max_attempts or 2 * num_episodes
+    kept = tried = 0
+    bar = tqdm(total=num_episodes, desc=f"recording {task}", unit="episode", disable=not progress)
+    try:
+        while kept < num_episodes and tried < max_attempts:
+            frames, success = rollout_expert(env, seed + tried)
+            tried += 1
+            if not success:
+                continue
+            for frame in frames:
+                dataset.add_frame(frame | {"task": env.task_description})
+            dataset.save_episode()
+            kept += 1
+            bar.update(1)
+            bar.set_postfix(tried=tried)
+    finally:
+        bar.close()
+        dataset.finalize()
+        env.close()
+    if kept < num_episodes:
+        raise RuntimeError(
+            f"only {kept} of {tried} expert episodes of {task} succeeded (wanted {num_episodes}); the "
+            f"{kept} kept are saved at {root}."
+        )
+    return RecordSummary(
+        root, task, kept, tried, dataset.meta.total_frames, folder_size_mb(root), time.perf_counter() - start
+    )
+
+
+def _image_size(env) -> tuple[int, int]:
+    if not env.image_cameras:
+        return 0, 0
+    return env.observation_space["pixels"][env.image_cameras[0]].shape[:2]
+
+
+def rollout_expert(env, seed: int) -> tuple[list[dict[str, np.ndarray]], bool]:
+    """One expert episode in ``env`` (a :class:`PandaPointCloudEnv`) from ``reset(seed=seed)``.
+
+    Returns:
+        The frames (state, cloud, action and images of every tick) and whether it succeeded.
+    """
+    obs, _ = env.reset(seed=seed)
+    sim = env.sim
+    expert = sim.task.make_expert(sim.model, sim.data, sim.handles)
+    frames = []
+    for _ in range(sim.task.info.max_episode_steps):
+        action = expert.act(sim.handles.tcp_pose(sim.data)[0])
+        frame = {
+            "observation.state": obs["agent_pos"],
+            "observation.pointcloud": obs["environment_state"],
+            "action": action.astype(np.float32),
+        }
+        for camera, image in obs.get("pixels", {}).items():
+            frame[f"observation.images.{camera}"] = image
+        frames.append(frame)
+        obs, _, terminated, _, info = env.step(action)
+        if terminated:
+            return frames, bool(info["is_success"])
+    return frames, False

@@ -1,0 +1,24 @@
+"""Simulated Franka Emika Panda scenes (MuJoCo) for point-cloud manipulation tasks.
+
+Submodules (import them explicitly; this package imports nothing heavy):
+
+- :mod:`~lerobot_pointflowmatch.envs.panda`: the Panda model built with ``mujoco.MjSpec``,
+  its kinematic constants, and :class:`~lerobot_pointflowmatch.envs.panda.PandaScene`
+  (table, lights, RLBench-like cameras) that tasks add their objects to.
+- :mod:`~lerobot_pointflowmatch.envs.rendering`: fast multi-camera RGB-D rendering with
+  OpenCV-convention intrinsics/extrinsics, and ``depth_to_world_points``.
+- :mod:`~lerobot_pointflowmatch.envs.ik`: damped-least-squares IK on the TCP site.
+- :mod:`~lerobot_pointflowmatch.envs.ee`: the 10-D end-effector state/action layout.
+- :mod:`~lerobot_pointflowmatch.envs.controller`: applies 10-D actions to a running sim.
+
+Headless rendering: MuJoCo chooses its OpenGL backend from ``MUJOCO_GL`` once, when
+``mujoco`` is first imported. Every submodule here imports ``mujoco``, so this package
+sets ``MUJOCO_GL=egl`` on Linux when the variable is unset, before any of them loads.
+Set ``MUJOCO_GL`` yourself (``osmesa``, ``glfw``) before importing to override it.
+"""
+
+import os
+import sys
+
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")

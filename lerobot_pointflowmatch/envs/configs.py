@@ -1,0 +1,87 @@
+"""LeRobot ``EnvConfig`` of the Panda point-cloud environments: ``--env.type=panda_pointcloud``.
+
+Registered when the plugin is imported (LeRobot 0.4.4 discovers policy plugins but not env
+plugins), so ``lerobot-eval --env.type=panda_pointcloud --env.task=open_drawer`` and
+lerobot-train's periodic evaluation need no extra flag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+
+from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
+
+OBS_POINTCLOUD = "observation.pointcloud"
+
+
+@EnvConfig.register_subclass("panda_pointcloud")
+@dataclass
+class PandaPointCloudEnvConfig(EnvConfig):
+    """A simulated Franka Panda task observed through a depth-derived point cloud.
+
+    The env emits the cloud as ``environment_state`` (LeRobot 0.4.4 keeps only that,
+    ``agent_pos``, ``pixels`` and ``robot_state``); the policy's point-cloud step reads it
+    from ``observation.environment_state``.
+    """
+
+    task: str = "open_drawer"
+    fps: int = 10
+    episode_length: int | None = None  # None: the task's default
+    cameras: tuple[str, ...] = ("front", "left_shoulder", "right_shoulder", "overhead")
+    camera_height: int = 128
+    camera_width: int = 128
+    num_points: int = 1024
+    voxel_size: float | None = None
+    use_color: bool = False
+    sampling: str = "random"
+    image_cameras: tuple[str, ...] = ()
+    image_height: int = 128
+    image_width: int = 128
+    render_mode: str = "rgb_array"
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        gym_id(self.task)  # raises on an unknown task, naming the known ones
+        point_dim = 6 if self.use_color else 3
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(10,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(10,)),
+            # STATE, as LeRobot types the same cloud when it comes from a dataset.
+            "environment_state": PolicyFeature(type=FeatureType.STATE, shape=(self.num_points, point_dim)),
+        }
+        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_POINTCLOUD}
+        for camera in self.image_cameras:
+            key = f"pixels/{camera}"
+            self.features[key] = PolicyFeature(
+                type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
+            )
+            self.features_map[key] = f"{OBS_IMAGES}.{camera}"
+
+    @property
+    def package_name(self) -> str:
+        return GYM_NAMESPACE  # importing it registers the gym ids
+
+    @property
+    def gym_id(self) -> str:
+        return gym_id(self.task)
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "cameras": tuple(self.cameras),
+            "camera_size": (self.camera_height, self.camera_width),
+            "num_points": self.num_points,
+            "voxel_size": self.voxel_size,
+            "use_color": self.use_color,
+            "sampling": self.sampling,
+            "image_cameras": tuple(self.image_cameras),
+            "image_size": (self.image_height, self.image_width),
+            "control_hz": float(self.fps),
+            "render_mode": self.render_mode,
+            "episode_steps": self.episode_length,  # None: the task's default (see registration.py)
+        }

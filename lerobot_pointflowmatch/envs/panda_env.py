@@ -1,0 +1,193 @@
+"""The gymnasium environment: a Panda task observed through depth-derived point clouds.
+
+Observation (a dict, laid out for LeRobot 0.4.4's ``preprocess_observation``, which keeps
+only ``agent_pos``, ``environment_state``, ``pixels`` and ``robot_state``):
+
+- ``agent_pos`` (10,) float32: TCP xyz, rot6d (first two columns of its rotation matrix),
+  gripper open fraction (1 open);
+- ``environment_state`` (num_points, 3 or 6) float32: the point cloud in the world frame,
+  merged from the depth of ``cameras``, cropped to the task's workspace, optionally voxel
+  downsampled, sampled to exactly ``num_points`` (xyz, then rgb in [0, 1] with
+  ``use_color``). LeRobot calls it ``observation.environment_state``; the policy's
+  point-cloud input step maps it to ``observation.pointcloud``;
+- ``pixels`` (only with ``image_cameras``): {camera: (H, W, 3) uint8}.
+
+Action: (10,) absolute TCP target (xyz, rot6d, gripper open fraction), reached through
+damped-least-squares IK on the joint position servos; one action per control tick
+(``control_hz``). A non-finite action raises ``ValueError``.
+
+Episode: ``reset(seed=...)`` draws the object's pose from the seed (same seed, same scene,
+same first observation); ``terminated`` on success, ``truncated`` by gymnasium's time limit
+(``max_episode_steps`` of the registered id); ``info["is_success"]`` always present.
+Reward: 1 on success, else 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from lerobot_pointflowmatch.envs.panda import SceneConfig
+from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
+from lerobot_pointflowmatch.envs.sim import TaskSim
+from lerobot_pointflowmatch.geometry import pointcloud as pc
+
+DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")
+REACH = 3.0  # metres: bound of TCP coordinates in the spaces (the scene spans about 2 m)
+
+
+class PandaPointCloudEnv(gym.Env):
+    """A Panda manipulation task with point-cloud observations.
+
+    Args:
+        task: task name (``open_drawer``, ``unplug_charger``, ``close_door``, ``open_box``).
+        cameras: cameras whose depth forms the cloud (``front``, ``left_shoulder``,
+            ``right_shoulder``, ``overhead``, ``wrist``).
+        camera_size: (height, width) of the depth images.
+        num_points: points per cloud.
+        voxel_size: metres; None skips voxel downsampling.
+        use_color: append rgb in [0, 1] to each point.
+        sampling: ``random`` (from the env's seeded RNG) or ``fps`` (farthest point).
+        image_cameras: cameras returned as RGB ``pixels`` (for image-based baselines).
+        image_size: (height, width) of those images and of ``render()``.
+        control_hz: actions per simulated second.
+        render_mode: ``rgb_array`` (``render()`` returns the front camera's RGB frame).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        task: str = "open_drawer",
+        cameras: Sequence[str] = DEFAULT_CAMERAS,
+        camera_size: tuple[int, int] = (128, 128),
+        num_points: int = 1024,
+        voxel_size: float | None = None,
+        use_color: bool = False,
+        sampling: str = "random",
+        image_cameras: Sequence[str] = (),
+        image_size: tuple[int, int] = (128, 128),
+        control_hz: float = 10.0,
+        render_mode: str | None = "rgb_array",
+        scene_config: SceneConfig | None = None,
+    ):
+        super().__init__()
+        if sampling not in ("random", "fps"):
+            raise ValueError(f"sampling must be 'random' or 'fps', got {sampling!r}.")
+        if num_points < 1:
+            raise ValueError(f"num_points must be >= 1, got {num_points}.")
+        if not cameras:
+            raise ValueError("at least one camera is needed for the point cloud.")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+        self.sim = TaskSim(task, scene_config, control_hz=control_hz)
+        self.task_name = self.sim.task.info.name
+        self.task_description = self.sim.task.info.instruction
+        self.cameras = tuple(cameras)
+        self.num_points, self.voxel_size, self.use_color, self.sampling = (
+            num_points,
+            voxel_size,
+            use_color,
+            sampling,
+        )
+        self.image_cameras = tuple(image_cameras)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": control_hz}
+        workspace = self.sim.task.info.workspace
+        self.crop_low = torch.tensor(workspace.low, dtype=torch.float32)
+        self.crop_high = torch.tensor(workspace.high, dtype=torch.float32)
+
+        model = self.sim.model
+        self._depth_renderer = MultiCameraRenderer(model, self.cameras, *camera_size, rgb=use_color)
+        self._image_renderer = None
+        render_cams = tuple(dict.fromkeys((*self.image_cameras, "front")))
+        if self.image_cameras or render_mode == "rgb_array":
+            self._image_renderer = MultiCameraRenderer(model, render_cams, *image_size, rgb=True)
+        # Intrinsics are fixed per camera; extrinsics are read per frame (the wrist camera moves).
+        self._intrinsics = torch.from_numpy(
+            np.stack([self._depth_renderer.intrinsics[c] for c in self.cameras])
+        ).float()
+
+        # Bounds: TCP positions within REACH of the origin, rot6d entries in [-1, 1], the
+        # gripper in [0, 1]; cloud points inside the crop box (colours in [0, 1]).
+        ee_low = np.array([-REACH] * 3 + [-1.0] * 6 + [0.0], dtype=np.float32)
+        ee_high = np.array([REACH] * 3 + [1.0] * 6 + [1.0], dtype=np.float32)
+        cloud_low, cloud_high = np.array(workspace.low), np.array(workspace.high)
+        if use_color:
+            cloud_low, cloud_high = np.r_[cloud_low, 0, 0, 0], np.r_[cloud_high, 1, 1, 1]
+        observation = {
+            "agent_pos": spaces.Box(ee_low, ee_high, dtype=np.float32),
+            "environment_state": spaces.Box(
+                np.broadcast_to(cloud_low, (num_points, len(cloud_low))).astype(np.float32),
+                np.broadcast_to(cloud_high, (num_points, len(cloud_high))).astype(np.float32),
+                dtype=np.float32,
+            ),
+        }
+        if self.image_cameras:
+            observation["pixels"] = spaces.Dict(
+                {c: spaces.Box(0, 255, (*image_size, 3), np.uint8) for c in self.image_cameras}
+            )
+        self.observation_space = spaces.Dict(observation)
+        self.action_space = spaces.Box(ee_low, ee_high, dtype=np.float32)
+        self._torch_rng = torch.Generator()
+
+    # ------------------------------------------------------------------ gym API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        scene_seed = int(self.np_random.integers(2**31))
+        self._torch_rng.manual_seed(int(self.np_random.integers(2**31)))
+        self.sim.reset(scene_seed)
+        return self._observation(), {"is_success": False, "task": self.task_name}
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (10,):
+            raise ValueError(f"action must have 10 values (xyz, rot6d, gripper), got shape {action.shape}.")
+        if not np.isfinite(action).all():
+            raise ValueError(f"action contains NaN or inf: {action.tolist()}")
+        self.sim.step(action)
+        success = self.sim.is_success()
+        return self._observation(), float(success), success, False, {"is_success": success}
+
+    def render(self):
+        if self._image_renderer is None:
+            return None
+        return self._image_renderer.render(self.sim.data, ["front"])["front"].rgb
+
+    def close(self):
+        for renderer in (self._depth_renderer, self._image_renderer):
+            if renderer is not None:
+                renderer.close()
+
+    # ------------------------------------------------------------------ observation
+
+    def point_cloud(self) -> np.ndarray:
+        """(num_points, 3 or 6) float32 cloud of the current state (see the module docstring)."""
+        return self._cloud_from_frames(self._depth_renderer.render(self.sim.data))
+
+    def _cloud_from_frames(self, frames: dict) -> np.ndarray:
+        depth = torch.from_numpy(np.stack([frames[c].depth for c in self.cameras]))[None]
+        extrinsics = torch.from_numpy(np.stack([frames[c].T_world_cam for c in self.cameras])).float()
+        points, valid = pc.depth_to_points(depth, self._intrinsics, extrinsics)
+        if self.use_color:
+            rgb = torch.from_numpy(np.stack([frames[c].rgb for c in self.cameras])).float() / 255.0
+            points = torch.cat([points, rgb.reshape(1, -1, 3)], dim=-1)
+        valid = pc.crop(points, valid, self.crop_low, self.crop_high)
+        pc.check_not_empty(valid, f"cropping to the {self.task_name} workspace")
+        if self.voxel_size:
+            points, valid = pc.voxel_downsample(points, valid, self.voxel_size)
+        mode = "fps" if self.sampling == "fps" else "seeded"
+        cloud = pc.sample_points(points, valid, self.num_points, mode, generator=self._torch_rng)
+        return cloud[0].numpy().astype(np.float32)
+
+    def _observation(self) -> dict:
+        obs = {"agent_pos": self.sim.agent_pos(), "environment_state": self.point_cloud()}
+        if self.image_cameras:
+            frames = self._image_renderer.render(self.sim.data, self.image_cameras)
+            obs["pixels"] = {c: frames[c].rgb for c in self.image_cameras}
+        return obs

@@ -1,0 +1,30 @@
+"""The task registry: name -> ``module:Class``, imported on first use (so reading the names
+does not load MuJoCo)."""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from lerobot_pointflowmatch.envs.tasks.base import Task
+
+TASKS: dict[str, str] = {
+    "open_drawer": "lerobot_pointflowmatch.envs.tasks.open_drawer:OpenDrawer",
+    "unplug_charger": "lerobot_pointflowmatch.envs.tasks.unplug_charger:UnplugCharger",
+    "close_door": "lerobot_pointflowmatch.envs.tasks.close_door:CloseDoor",
+    "open_box": "lerobot_pointflowmatch.envs.tasks.open_box:OpenBox",
+}
+
+
+def check_task(name: str) -> str:
+    """``name`` if it is a known task, else a ValueError that lists the known ones."""
+    if name not in TASKS:
+        raise ValueError(f"Unknown task {name!r}; choose one of {sorted(TASKS)}.")
+    return name
+
+
+def make_task(name: str) -> Task:
+    """A new instance of the task called ``name``."""
+    module, cls = TASKS[check_task(name)].split(":")
+    return getattr(importlib.import_module(module), cls)()

@@ -1,0 +1,190 @@
+"""The interface every task implements, and the waypoint expert the scripted demos use.
+
+A task owns its objects: it adds them to the scene's ``MjSpec`` once (:meth:`Task.build`),
+then per episode moves them to a seeded random pose and sets their joints
+(:meth:`Task.reset`), says from the simulator state whether the episode succeeded
+(:meth:`Task.is_success`), and provides a scripted expert (:meth:`Task.make_expert`) that
+reads the true object state (privileged information a learned policy never sees).
+
+Objects are fixed-base articulated bodies (a cabinet with a drawer, a door frame, a box
+with a lid, a socket with a plug): each task has one root body attached to the world, and
+its pose is randomized by writing ``model.body_pos`` / ``model.body_quat`` of that root
+before ``mj_forward`` (allowed in MuJoCo for bodies without a free joint), so the model is
+compiled once per environment, not per episode.
+
+World frame: z up, the table top at ``scene.table_top_z``, the robot base at
+``scene.robot_base`` facing +x. Poses are metres and radians.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from lerobot_pointflowmatch.envs.ee import make_ee_vector
+from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box (world frame) the point cloud is cropped to: (3,) low, (3,) high."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """(4,) MuJoCo quaternion (w, x, y, z) of a rotation by ``yaw`` about world z."""
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def topdown_rotation(yaw: float = 0.0) -> np.ndarray:
+    """(3, 3) TCP orientation pointing down (approach axis z along -z), turned by ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+def horizontal_rotation(approach: np.ndarray, fingers_vertical: bool = False) -> np.ndarray:
+    """(3, 3) TCP orientation with the approach axis (TCP z) along the horizontal ``approach``.
+
+    With ``fingers_vertical`` the fingers close along world z (to pinch a horizontal bar);
+    otherwise they close horizontally (to pinch a vertical bar).
+    """
+    z = np.asarray(approach, dtype=float)
+    z = z / np.linalg.norm(z)
+    if fingers_vertical:
+        y = np.array([0.0, 0.0, 1.0])  # finger closing direction is the TCP y axis
+        x = np.cross(y, z)
+    else:
+        x = np.array([0.0, 0.0, -1.0])
+        y = np.cross(z, x)
+    return np.column_stack([x, y, z])
+
+
+@dataclass
+class Waypoint:
+    """An end-effector goal: (3,) position, (3, 3) orientation, gripper open fraction.
+
+    ``max_speed`` (m per control tick) and ``max_turn`` (rad per tick) limit how fast the
+    expert moves toward it; ``tolerance`` (m) says when it counts as reached; ``hold`` is the
+    number of extra ticks to stay once reached (e.g. while the fingers close).
+    """
+
+    pos: np.ndarray
+    rot: np.ndarray
+    gripper: float
+    max_speed: float = 0.03
+    max_turn: float = 0.15
+    tolerance: float = 0.005
+    hold: int = 0
+
+
+class WaypointExpert:
+    """Follows a list of waypoints produced on the fly by ``plan(step) -> list[Waypoint]``.
+
+    The plan is recomputed every tick from the true simulator state, so a waypoint that
+    depends on a moving part (a drawer handle being pulled) follows it. The action is the
+    current commanded pose moved toward the active waypoint by at most ``max_speed`` /
+    ``max_turn`` (smooth, bounded actions that a policy can learn), not the raw waypoint.
+    """
+
+    def __init__(self, plan, start_pos: np.ndarray, start_rot: np.ndarray, start_gripper: float):
+        self.plan = plan
+        self.index = 0
+        self.held = 0
+        self.pos = np.asarray(start_pos, dtype=float).copy()
+        self.rot = np.asarray(start_rot, dtype=float).copy()
+        self.gripper = float(start_gripper)
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.plan())
+
+    def act(self, tcp_pos: np.ndarray) -> np.ndarray:
+        """(10,) action for this tick, given the measured (3,) TCP position."""
+        waypoints = self.plan()
+        if self.index < len(waypoints):
+            wp = waypoints[self.index]
+            delta = wp.pos - self.pos
+            distance = float(np.linalg.norm(delta))
+            if distance > wp.max_speed:
+                delta = delta * (wp.max_speed / distance)
+            self.pos = self.pos + delta
+            self.rot = _turn_toward(self.rot, wp.rot, wp.max_turn)
+            self.gripper = wp.gripper
+            reached = (
+                np.linalg.norm(wp.pos - self.pos) < 1e-9
+                and np.linalg.norm(wp.pos - tcp_pos) < wp.tolerance
+                and _angle(self.rot, wp.rot) < 1e-6
+            )
+            if reached:
+                if self.held >= wp.hold:
+                    self.index += 1
+                    self.held = 0
+                else:
+                    self.held += 1
+        return make_ee_vector(self.pos, self.rot, self.gripper).astype(np.float32)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    cos = (np.trace(a.T @ b) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def _turn_toward(current: np.ndarray, target: np.ndarray, max_turn: float) -> np.ndarray:
+    """Rotate ``current`` toward ``target`` by at most ``max_turn`` rad (geodesic)."""
+    import roma
+    import torch
+
+    relative = torch.from_numpy(current.T @ target)
+    rotvec = roma.rotmat_to_rotvec(relative)
+    angle = float(rotvec.norm())
+    if angle > max_turn:
+        rotvec = rotvec * (max_turn / angle)
+    return current @ roma.rotvec_to_rotmat(rotvec).numpy()
+
+
+@dataclass
+class TaskInfo:
+    """What the environment needs to know about a task besides its behaviour."""
+
+    name: str
+    instruction: str
+    max_episode_steps: int
+    workspace: Workspace
+    extra: dict = field(default_factory=dict)
+
+
+class Task(ABC):
+    """One manipulation task. Subclasses set :attr:`info` and implement the methods."""
+
+    info: TaskInfo
+
+    @abstractmethod
+    def build(self, scene: PandaScene) -> None:
+        """Add the task's objects (a root body fixed to the world) to ``scene.spec``."""
+
+    @abstractmethod
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Look up the ids the task needs in the compiled model (called once)."""
+
+    @abstractmethod
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Place the objects at a random pose drawn from ``rng`` and set their joints.
+
+        Called after the robot is at its home keyframe; the environment calls
+        ``mj_forward`` afterwards. Same ``rng`` state, same scene.
+        """
+
+    @abstractmethod
+    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        """Whether the task is solved, from the simulator state (angles, distances)."""
+
+    @abstractmethod
+    def make_expert(
+        self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
+    ) -> WaypointExpert:
+        """A scripted expert for the episode that was just reset."""

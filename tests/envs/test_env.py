@@ -1,0 +1,128 @@
+"""The gymnasium environment: spaces, determinism, the cloud, registration, bad actions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import lerobot_pointflowmatch  # noqa: F401  (registers the gym ids and the EnvConfig)
+from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
+from lerobot_pointflowmatch.envs.registration import gym_id
+from lerobot_pointflowmatch.envs.rendering import depth_to_world_points
+from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
+from lerobot_pointflowmatch.geometry import pointcloud as pc
+
+TASK = "open_drawer"
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = PandaPointCloudEnv(TASK, num_points=256)
+    yield env
+    env.close()
+
+
+def test_every_task_is_registered_under_its_name():
+    for name in TASKS:
+        assert make_task(name).info.name == name
+        assert gym_id(name) in gym.registry
+
+
+def test_gymnasium_env_checker_passes(env):
+    check_env(env, skip_render_check=False)
+
+
+def test_observation_layout_and_workspace(env):
+    obs, info = env.reset(seed=0)
+    assert info["is_success"] is False
+    assert obs["agent_pos"].shape == (10,) and obs["agent_pos"].dtype == np.float32
+    cloud = obs["environment_state"]
+    assert cloud.shape == (256, 3) and cloud.dtype == np.float32 and np.isfinite(cloud).all()
+    ws = env.sim.task.info.workspace
+    assert (cloud >= np.array(ws.low) - 1e-6).all() and (cloud <= np.array(ws.high) + 1e-6).all()
+    assert len(np.unique(cloud, axis=0)) > 200  # a real sample, not repeated rows
+
+
+def scene_state(env) -> np.ndarray:
+    """Joint state and the (randomized) poses of every body, flattened."""
+    model, data = env.sim.model, env.sim.data
+    return np.concatenate([data.qpos, model.body_pos.ravel(), model.body_quat.ravel()])
+
+
+def test_same_seed_same_scene_and_first_observation(env):
+    first, _ = env.reset(seed=7)
+    state = scene_state(env)
+    again, _ = env.reset(seed=7)
+    np.testing.assert_array_equal(scene_state(env), state)
+    np.testing.assert_array_equal(first["environment_state"], again["environment_state"])
+    np.testing.assert_array_equal(first["agent_pos"], again["agent_pos"])
+    other, _ = env.reset(seed=8)
+    assert not np.array_equal(scene_state(env), state)
+    assert not np.array_equal(other["environment_state"], first["environment_state"])
+
+
+def test_torch_cloud_matches_the_reference_reprojection(env):
+    """The batched torch back-projection agrees with the numpy reference that the rendering
+    tests check against the scene's exact geometry."""
+    env.reset(seed=1)
+    frames = env._depth_renderer.render(env.sim.data)
+    depth = torch.from_numpy(np.stack([frames[c].depth for c in env.cameras]))[None]
+    ext = torch.from_numpy(np.stack([frames[c].T_world_cam for c in env.cameras])).float()
+    points, valid = pc.depth_to_points(depth, env._intrinsics, ext)
+    reference = np.concatenate(
+        [depth_to_world_points(frames[c].depth, frames[c].K, frames[c].T_world_cam) for c in env.cameras]
+    )
+    ours = points[0][valid[0]].numpy()
+    assert ours.shape == reference.shape
+    np.testing.assert_allclose(ours, reference, atol=2e-5)
+
+
+def test_colour_channels(env):
+    color_env = PandaPointCloudEnv(TASK, num_points=128, use_color=True)
+    try:
+        obs, _ = color_env.reset(seed=0)
+        cloud = obs["environment_state"]
+        assert cloud.shape == (128, 6)
+        assert (cloud[:, 3:] >= 0).all() and (cloud[:, 3:] <= 1).all() and cloud[:, 3:].std() > 0.01
+    finally:
+        color_env.close()
+
+
+def test_bad_actions_raise(env):
+    env.reset(seed=0)
+    action = env.sim.agent_pos().copy()
+    action[0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(action)
+    with pytest.raises(ValueError, match="10 values"):
+        env.step(np.zeros(7))
+
+
+def test_holding_the_start_pose_keeps_the_robot_still(env):
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs2, reward, terminated, truncated, info = env.step(obs["agent_pos"])
+    assert np.abs(obs2["agent_pos"][:3] - obs["agent_pos"][:3]).max() < 2e-3
+    assert reward == 0.0 and not terminated and info["is_success"] is False
+
+
+def test_registered_id_makes_a_time_limited_env():
+    env = gym.make(gym_id(TASK), num_points=64, episode_steps=3)
+    try:
+        obs, _ = env.reset(seed=0)
+        truncated = False
+        for _ in range(3):
+            obs, _, terminated, truncated, _ = env.step(obs["agent_pos"])
+        assert truncated and not terminated
+        frame = env.render()
+        assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8
+    finally:
+        env.close()
+
+
+def test_unknown_task_names_the_choices():
+    with pytest.raises(ValueError, match="open_drawer"):
+        PandaPointCloudEnv("fold_laundry")

@@ -1,0 +1,67 @@
+"""Record with pfm-record, train with lerobot-train, evaluate with lerobot-eval on the
+simulator: the CLIs a user runs, end to end, with a tiny policy."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+TASK = "open_drawer"
+N_POINTS = 64
+
+
+def console(name: str) -> str:
+    beside = Path(sys.executable).with_name(name)
+    exe = str(beside) if beside.exists() else shutil.which(name)
+    assert exe, f"{name} not found in this environment"
+    return exe
+
+
+def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, f"{args[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
+    return result
+
+
+def test_record_train_and_lerobot_eval(tmp_path):
+    data = tmp_path / "data"
+    recorded = run(
+        [console("pfm-record"), "--task", TASK, "--num-episodes", "2", "--root", str(data),
+         "--points", str(N_POINTS), "--cameras", "front", "left_shoulder"],
+        tmp_path,
+    )  # fmt: skip
+    assert "kept 2/" in recorded.stdout
+    info = json.loads((data / "meta" / "info.json").read_text())
+    assert info["features"]["observation.pointcloud"]["shape"] == [N_POINTS, 3]
+    assert {"observation.state", "action"} <= set(info["features"])
+
+    train = tmp_path / "train"
+    run(
+        [console("lerobot-train"), "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
+         f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
+         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", "--wandb.enable=false",
+         f"--output_dir={train}"],
+        tmp_path,
+    )  # fmt: skip
+    checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+
+    out = tmp_path / "eval"
+    run(
+        [console("lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=panda_pointcloud",
+         f"--env.task={TASK}", f"--env.num_points={N_POINTS}", "--env.cameras=[front,left_shoulder]",
+         "--env.episode_length=15", "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu",
+         f"--output_dir={out}"],
+        tmp_path,
+    )  # fmt: skip
+    result = json.loads((out / "eval_info.json").read_text())
+    assert len(result["per_episode"]) == 2
+    assert all(isinstance(e["success"], bool) for e in result["per_episode"])
+    assert list(out.rglob("*.mp4")), "lerobot-eval wrote no video"

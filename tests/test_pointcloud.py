@@ -1,0 +1,129 @@
+"""Batched point-cloud geometry: back-projection, crop, voxel grid, fixed-size sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_pointflowmatch.geometry import pointcloud as pc
+
+
+def coloured_cloud(batch: int = 3, n: int = 4000, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random points whose rgb is a known function of xyz, so alignment can be checked."""
+    g = torch.Generator().manual_seed(seed)
+    xyz = torch.rand(batch, n, 3, generator=g, dtype=torch.float64)
+    rgb = colour_of(xyz)
+    valid = torch.rand(batch, n, generator=g) > 0.25
+    return torch.cat([xyz, rgb], dim=-1), valid
+
+
+def colour_of(xyz: torch.Tensor) -> torch.Tensor:
+    return torch.stack([xyz[..., 0], xyz[..., 1] * 0.5 + xyz[..., 2] * 0.5, 1 - xyz[..., 0]], dim=-1)
+
+
+def test_depth_to_points_inverts_a_pinhole_projection():
+    g = torch.Generator().manual_seed(1)
+    h, w, f = 6, 8, 5.0
+    K = torch.tensor([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]], dtype=torch.float64)
+    angle = 0.4
+    T = torch.eye(4, dtype=torch.float64)
+    T[:3, :3] = torch.tensor(
+        [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    )
+    T[:3, 3] = torch.tensor([0.1, -0.2, 0.5])
+    depth = 0.5 + torch.rand(1, 1, h, w, generator=g, dtype=torch.float64)
+    depth[0, 0, 0, 0] = 0.0
+    depth[0, 0, 1, 1] = float("nan")
+    points, valid = pc.depth_to_points(depth, K[None], T[None], max_depth=10.0)
+    assert valid.sum() == h * w - 2 and not valid[0, 0] and not valid[0, w + 1]
+    # Project back: world -> camera -> pixel, and compare with the pixel grid and depth.
+    cam = (points[0] - T[:3, 3]) @ T[:3, :3]
+    uv = cam @ K.T
+    u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
+    rows, cols = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+    m = valid[0]
+    torch.testing.assert_close(u[m], cols.flatten()[m].double())
+    torch.testing.assert_close(v[m], rows.flatten()[m].double())
+    torch.testing.assert_close(cam[m, 2], depth.flatten()[m])
+
+
+def test_depth_to_points_rejects_mismatched_cameras():
+    with pytest.raises(ValueError, match="2 depth images but 3 intrinsics"):
+        pc.depth_to_points(torch.ones(1, 2, 4, 4), torch.eye(3).expand(3, 3, 3), torch.eye(4).expand(2, 4, 4))
+    with pytest.raises(ValueError, match=r"\(B, V, H, W\)"):
+        pc.depth_to_points(torch.ones(4, 4), torch.eye(3)[None], torch.eye(4)[None])
+
+
+def test_crop_keeps_points_inside_the_box():
+    points, valid = coloured_cloud()
+    low, high = torch.tensor([0.2, 0.1, 0.0]), torch.tensor([0.7, 0.9, 0.5])
+    kept = pc.crop(points, valid, low, high)
+    xyz = points[..., :3]
+    inside = ((xyz >= low.double()) & (xyz <= high.double())).all(-1)
+    assert torch.equal(kept, valid & inside)
+
+
+def test_voxel_downsample_matches_a_reference_and_keeps_colour_aligned():
+    points, valid = coloured_cloud()
+    voxel = 0.1
+    out, out_valid = pc.voxel_downsample(points, valid, voxel)
+    for b in range(points.shape[0]):
+        pts = points[b][valid[b]].numpy()
+        keys = np.floor(pts[:, :3] / voxel).astype(np.int64)
+        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        expected = np.stack([pts[inverse == i].mean(axis=0) for i in range(len(unique))])
+        got = out[b][out_valid[b]].numpy()
+        assert len(got) == len(unique)  # one point per occupied voxel
+        order = np.lexsort(got.T[::-1])
+        np.testing.assert_allclose(got[order], expected[np.lexsort(expected.T[::-1])], atol=1e-12)
+        # Each centroid lies in its own voxel and colours stay the centroid of their points.
+        assert len(np.unique(np.floor(got[:, :3] / voxel), axis=0)) == len(got)
+
+
+def test_sampling_takes_a_subset_or_repeats_every_point_cyclically():
+    points, valid = coloured_cloud(batch=2, n=50)
+    valid[1] = False
+    valid[1, :7] = True  # 7 valid points, 20 asked
+    for mode in ("random", "fps"):
+        out = pc.sample_points(points, valid, 20, mode, generator=torch.Generator().manual_seed(0))
+        assert out.shape == (2, 20, 6)
+        torch.testing.assert_close(out[..., 3:], colour_of(out[..., :3]))  # colours aligned
+        rows = {tuple(r) for r in out[1].tolist()}
+        assert rows == {tuple(r) for r in points[1, :7].tolist()}  # all 7, nothing else
+        counts = torch.unique(out[1], dim=0, return_counts=True)[1]
+        assert counts.max() - counts.min() <= 1  # cyclic: repeated evenly
+        # Enough points: 20 distinct valid ones.
+        first = {tuple(r) for r in out[0].tolist()}
+        assert len(first) == 20 and first <= {tuple(r) for r in points[0][valid[0]].tolist()}
+
+
+def test_seeded_and_fps_sampling_are_deterministic():
+    points, valid = coloured_cloud()
+    a = pc.sample_points(points, valid, 64, "seeded", generator=torch.Generator().manual_seed(3))
+    b = pc.sample_points(points, valid, 64, "seeded", generator=torch.Generator().manual_seed(3))
+    c = pc.sample_points(points, valid, 64, "seeded", generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+    assert torch.equal(pc.sample_points(points, valid, 64, "fps"), pc.sample_points(points, valid, 64, "fps"))
+
+
+def test_fps_spreads_points_more_evenly_than_random():
+    points, valid = coloured_cloud(batch=1, n=3000)
+
+    def min_gap(cloud):
+        d = torch.cdist(cloud[0, :, :3], cloud[0, :, :3])
+        return d.masked_fill(torch.eye(len(d), dtype=torch.bool), 9).min()
+
+    fps = pc.sample_points(points, valid, 64, "fps")
+    rand = pc.sample_points(points, valid, 64, "random", generator=torch.Generator().manual_seed(0))
+    assert min_gap(fps) > 2 * min_gap(rand)
+
+
+def test_empty_cloud_names_the_step():
+    points, valid = coloured_cloud()
+    empty = pc.crop(points, valid, torch.tensor([5.0, 5, 5]), torch.tensor([6.0, 6, 6]))
+    with pytest.raises(pc.EmptyPointCloudError, match="empty after cropping"):
+        pc.sample_points(points, empty, 16)
+    with pytest.raises(ValueError, match="Unknown sampling mode"):
+        pc.sample_points(points, valid, 16, "nearest")
