@@ -71,3 +71,21 @@ def test_cfm_target_and_exact_sampling():
     torch.testing.assert_close(captured["t"], t)
     torch.testing.assert_close(captured["x"], t[:, None, None] * target + (1 - t[:, None, None]) * z0)
     torch.testing.assert_close(loss, (target - z0) ** 2)
+
+
+def test_cfm_sample_prediction_is_the_same_flow():
+    """A network that outputs the clean target: with prediction="sample" every k lands on it
+    (k = 1 returns the network's estimate directly), and the loss regresses the clean chunk."""
+    target = torch.randn(1, 4, 10)
+
+    def clean(x, time, cond):
+        return target.expand_as(x)
+
+    objective = EuclideanCFM(prediction="sample", schedule="uniform")
+    for k in (1, 3, 8):
+        sample = objective.sample(clean, torch.zeros(2, 1), (4, 10), num_steps=k)
+        torch.testing.assert_close(sample, target.expand(2, -1, -1), atol=1e-5, rtol=0)
+    zero = objective.loss(lambda x, t, c: torch.zeros_like(x), target.expand(3, -1, -1), torch.zeros(3, 1))
+    torch.testing.assert_close(zero, (target**2).expand(3, -1, -1))
+    with pytest.raises(ValueError, match="Unknown prediction"):
+        EuclideanCFM(prediction="epsilon")

@@ -12,6 +12,7 @@ from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_pointflowmatch.flows import OBJECTIVES
+from lerobot_pointflowmatch.flows.cfm import PREDICTIONS
 from lerobot_pointflowmatch.flows.schedules import SCHEDULES
 from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import NORMS
@@ -63,6 +64,9 @@ class PointFlowMatchConfig(PreTrainedConfig):
 
     Objective and inference:
         objective: "cfm" (Euclidean conditional flow matching).
+        prediction_type: "velocity" (the paper's: the network outputs the flow's velocity) or
+            "sample" (it outputs the clean action chunk, from which the velocity follows; the
+            same flow, learned much faster by a small network: see ``flows/cfm.py``).
         num_inference_steps: k Euler steps at inference; change it at eval time freely.
         integration_schedule: "uniform" or "exponential" (steps shrink as exp(-decay i / k),
             the reference implementation's choice).
@@ -108,6 +112,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
     time_embed_dim: int = 64
 
     objective: str = "cfm"
+    prediction_type: str = "velocity"
     num_inference_steps: int = 10
     integration_schedule: str = "uniform"
     schedule_decay: float = 4.0
@@ -147,6 +152,10 @@ class PointFlowMatchConfig(PreTrainedConfig):
             problems.append(f"frame_stride={self.frame_stride} must be >= 1.")
         if self.objective not in OBJECTIVES:
             problems.append(f"objective={self.objective!r} is unknown; choose one of {sorted(OBJECTIVES)}.")
+        if self.prediction_type not in PREDICTIONS:
+            problems.append(
+                f"prediction_type={self.prediction_type!r} is unknown; choose one of {PREDICTIONS}."
+            )
         if self.integration_schedule not in SCHEDULES:
             problems.append(
                 f"integration_schedule={self.integration_schedule!r} is unknown; choose one of {SCHEDULES}."

@@ -32,6 +32,7 @@ def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
             time_scale=config.time_scale,
             schedule=config.integration_schedule,
             schedule_decay=config.schedule_decay,
+            prediction=config.prediction_type,
         )
     raise ValueError(f"Unknown objective {config.objective!r}; choose one of {sorted(OBJECTIVES)}.")
 

@@ -126,3 +126,15 @@ def test_registered_id_makes_a_time_limited_env():
 def test_unknown_task_names_the_choices():
     with pytest.raises(ValueError, match="open_drawer"):
         PandaPointCloudEnv("fold_laundry")
+
+
+def test_unreachable_target_moves_toward_it_without_crashing(env):
+    obs, _ = env.reset(seed=0)
+    start = obs["agent_pos"][:3].copy()
+    far = obs["agent_pos"].copy()
+    far[:3] = [2.5, 0.0, 0.9]  # 2.5 m away: beyond the Panda's 0.85 m reach
+    for _ in range(10):
+        obs, *_ = env.step(far)
+    moved = obs["agent_pos"][:3]
+    assert np.isfinite(obs["agent_pos"]).all() and np.isfinite(obs["environment_state"]).all()
+    assert moved[0] > start[0] + 0.1  # went as far as it could in that direction

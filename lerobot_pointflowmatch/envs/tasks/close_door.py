@@ -1,0 +1,256 @@
+"""``close_door``: push an open door shut (after RLBench's ``close_door``).
+
+The object
+----------
+A door frame stands on the table: a sill (base plate) and two posts, one carrying the
+hinge, the other (the latch post) on the free-edge side. The door is a wooden panel
+(``DOOR_WIDTH`` x ``DOOR_HEIGHT`` x ``DOOR_THICKNESS``, 0.9 kg) on a vertical hinge joint
+at the hinge post. Closed (angle 0), the panel lies in the frame plane facing the robot
+(its robot-side face normal is the frame's -x). A positive angle swings the free edge
+TOWARD the robot (the hinge axis is the frame's -z), so at reset the door sticks out
+from the hinge post toward the arm and its robot-side face turns to face sideways (+y of
+the frame). The hinge has viscous damping and dry friction (``HINGE_DAMPING``,
+``HINGE_FRICTION``), so the door moves smoothly when pushed and stays where it is left;
+the joint range [0, ``MAX_ANGLE``] stops it at closed and fully open. Door and frame are
+kept a few mm apart everywhere (they would collide: the frame is welded to the world); the
+joint limit is the stop.
+
+Frame coordinates (the root body ``door_frame``): origin on the table top under the
+middle of the closed door, x toward the back (away from the robot at zero yaw), z up,
+hinge at ``y = HINGE_Y``.
+
+Episode
+-------
+The frame is placed at ``FRAME_XY`` +- ``POS_NOISE`` with a yaw of +- ``YAW_NOISE``; the
+door starts open at an angle drawn from ``OPEN_RANGE``. Success: the hinge angle is below
+``SUCCESS_ANGLE`` (10 deg from closed).
+
+Expert
+------
+Fingers closed, top-down, the gripper rides in front of the door's robot-side face at
+``PUSH_RADIUS`` from the hinge, just below the door's top edge (so only the fingers touch
+it; the wider hand stays above). Phases, each recomputed every tick from the true hinge
+angle: above the contact point (backed off from the face), down to pushing height, in
+to the face, then along the door's arc toward the closed position (the target leads the
+measured angle by ``PUSH_LEAD``, so the fingers keep a gentle contact and the path bends
+with the door), and finally back off. The gripper yaw follows the door so that the two
+closed fingers lie flat against the panel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.tasks.base import (
+    Task,
+    TaskInfo,
+    Waypoint,
+    WaypointExpert,
+    Workspace,
+    topdown_rotation,
+    yaw_quat,
+)
+
+# --- geometry (m)
+DOOR_WIDTH = 0.30
+DOOR_HEIGHT = 0.35
+DOOR_THICKNESS = 0.02
+DOOR_MASS = 0.9  # kg, a light wooden panel
+HINGE_GAP = 0.005  # between the hinge axis and the panel's hinge-side edge
+DOOR_LIFT = 0.025  # panel bottom above the table (clears the 2 cm sill)
+POST_SIZE = 0.03  # square posts (x and y)
+SILL_HEIGHT = 0.02
+HINGE_Y = DOOR_WIDTH / 2 + HINGE_GAP  # hinge axis in the frame, on the +y (robot's left) side
+
+# --- joint
+MAX_ANGLE = math.radians(100.0)
+HINGE_DAMPING = 1.0  # N m s / rad: the door does not coast far ahead of the fingers
+HINGE_FRICTION = 0.15  # N m of dry friction: the door stays where it is left
+HINGE_ARMATURE = 0.005  # kg m^2
+
+# --- episode randomization
+FRAME_XY = (0.60, 0.0)  # nominal frame origin (world)
+POS_NOISE = 0.05  # +- m in x and y
+YAW_NOISE = math.radians(15.0)  # +- rad about z
+OPEN_RANGE = (math.radians(50.0), math.radians(80.0))
+SUCCESS_ANGLE = math.radians(10.0)
+
+# --- expert
+PUSH_RADIUS = 0.20  # contact point distance from the hinge axis along the panel (m)
+PUSH_BELOW_TOP = 0.03  # TCP this far below the door's top edge; the hand (4.3 cm up) stays above
+FINGER_HALF_DEPTH = 0.0105  # closed fingers' half thickness across the panel (finger box)
+CONTACT_CLEARANCE = 0.002  # TCP target stands off the face by this much at the touch phase
+BACKOFF = 0.045  # distance from the face while going down next to the door
+ABOVE = 0.10  # height of the first waypoint above the pushing height
+PUSH_LEAD = math.radians(12.0)  # the push target leads the measured angle by this much
+RETREAT = 0.08
+PUSH_SPEED = 0.015  # m per tick along the arc (about 4 deg of door per tick at PUSH_RADIUS)
+
+
+def _frame_dirs(frame_rot: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """World (3,) unit vectors of the door at hinge ``angle`` (rad).
+
+    Returns:
+        ``u``: from the hinge toward the free edge, along the panel; ``n``: the normal of
+        the robot-side face (pointing away from the panel, where the pusher stands).
+    """
+    s, c = math.sin(angle), math.cos(angle)
+    u = frame_rot @ np.array([-s, -c, 0.0])
+    n = frame_rot @ np.array([-c, s, 0.0])
+    return u, n
+
+
+class CloseDoor(Task):
+    """Push a door on a vertical hinge from open (50-80 deg) to closed (< 10 deg)."""
+
+    def __init__(self) -> None:
+        self.info = TaskInfo(
+            name="close_door",
+            instruction="close the door",
+            max_episode_steps=150,
+            workspace=Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35)),
+            extra={"success_angle_rad": SUCCESS_ANGLE},
+        )
+        self.root_id = -1
+        self.door_id = -1
+        self.qpos_adr = -1
+        self.dof_adr = -1
+        self.initial_angle = 0.0
+
+    # ------------------------------------------------------------------ model
+
+    def build(self, scene: PandaScene) -> None:
+        z0 = scene.table_top_z
+        root = scene.spec.worldbody.add_body()
+        root.name = "door_frame"
+        root.pos = [FRAME_XY[0], FRAME_XY[1], z0]
+        frame_rgba = [0.35, 0.25, 0.18, 1.0]
+
+        def box(body, name: str, pos, half, rgba) -> mujoco.MjsGeom:
+            geom = body.add_geom()
+            geom.name = name
+            geom.type = mujoco.mjtGeom.mjGEOM_BOX
+            geom.pos = list(pos)
+            geom.size = list(half)
+            geom.rgba = rgba
+            geom.group = 0
+            return geom
+
+        post_top = DOOR_LIFT + DOOR_HEIGHT  # posts end level with the door: the hand passes above
+        # The frame is welded to the world, so MuJoCo DOES collide it with the door (no
+        # parent filtering for world-welded parents): the hinge post keeps 1.5 cm from the
+        # axis, clear of the barrel (r 8 mm) and of the panel's swinging corner (r 11 mm).
+        post_y = HINGE_Y + 0.015 + POST_SIZE / 2
+        span = post_y + POST_SIZE / 2
+        box(root, "door_sill", (0, 0, SILL_HEIGHT / 2), (0.04, span, SILL_HEIGHT / 2), frame_rgba)
+        for name, y in (("door_hinge_post", post_y), ("door_stop_post", -post_y)):
+            half_z = (post_top - SILL_HEIGHT) / 2
+            box(root, name, (0, y, SILL_HEIGHT + half_z), (POST_SIZE / 2, POST_SIZE / 2, half_z), frame_rgba)
+
+        door = root.add_body()
+        door.name = "door"
+        door.pos = [0.0, HINGE_Y, DOOR_LIFT]  # on the hinge axis, at the panel's bottom
+        hinge = door.add_joint()
+        hinge.name = "door_hinge"
+        hinge.type = mujoco.mjtJoint.mjJNT_HINGE
+        hinge.axis = [0.0, 0.0, -1.0]  # positive angle swings the free edge toward the robot (-x)
+        hinge.range = [0.0, MAX_ANGLE]
+        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        hinge.damping = [HINGE_DAMPING, 0.0, 0.0]
+        hinge.frictionloss = HINGE_FRICTION
+        hinge.armature = HINGE_ARMATURE
+        panel = box(
+            door,
+            "door_panel",
+            (0.0, -(HINGE_GAP + DOOR_WIDTH / 2), DOOR_HEIGHT / 2),
+            (DOOR_THICKNESS / 2, DOOR_WIDTH / 2, DOOR_HEIGHT / 2),
+            [0.8, 0.68, 0.5, 1.0],
+        )
+        panel.mass = DOOR_MASS
+        barrel = door.add_geom()  # hinge barrel (the hinge post keeps clear of it)
+        barrel.name = "door_hinge_barrel"
+        barrel.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        barrel.size = [0.008, DOOR_HEIGHT * 0.4, 0.0]
+        barrel.pos = [0.0, 0.0, DOOR_HEIGHT / 2]
+        barrel.rgba = [0.5, 0.5, 0.52, 1.0]
+        barrel.mass = 0.05
+        barrel.group = 0
+        # A knob on the far face only, so it never meets the pushing fingers.
+        knob = door.add_geom()
+        knob.name = "door_knob"
+        knob.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        knob.size = [0.012, 0.012, 0.0]
+        knob.quat = [math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0]  # axis along x
+        knob.pos = [DOOR_THICKNESS / 2 + 0.012, -(HINGE_GAP + 0.85 * DOOR_WIDTH), DOOR_HEIGHT * 0.5]
+        knob.rgba = [0.75, 0.7, 0.3, 1.0]
+        knob.mass = 0.05
+        knob.group = 0
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self.root_id = model.body("door_frame").id
+        self.door_id = model.body("door").id
+        joint = model.joint("door_hinge")
+        self.qpos_adr = int(joint.qposadr[0])
+        self.dof_adr = int(joint.dofadr[0])
+
+    # ------------------------------------------------------------------ episode
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        dx, dy = rng.uniform(-POS_NOISE, POS_NOISE, size=2)
+        yaw = rng.uniform(-YAW_NOISE, YAW_NOISE)
+        angle = rng.uniform(*OPEN_RANGE)
+        model.body_pos[self.root_id, :2] = (FRAME_XY[0] + dx, FRAME_XY[1] + dy)
+        model.body_quat[self.root_id] = yaw_quat(yaw)
+        data.qpos[self.qpos_adr] = angle
+        data.qvel[self.dof_adr] = 0.0
+        self.initial_angle = float(angle)
+
+    def door_angle(self, data: mujoco.MjData) -> float:
+        """Current hinge angle (rad): 0 closed, positive open."""
+        return float(data.qpos[self.qpos_adr])
+
+    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        return self.door_angle(data) < SUCCESS_ANGLE
+
+    # ------------------------------------------------------------------ expert
+
+    def make_expert(
+        self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
+    ) -> WaypointExpert:
+        start_pos, start_rot = handles.tcp_pose(data)
+        start_gripper = handles.finger_opening(data) / FINGER_MAX
+        root_id, door_id = self.root_id, self.door_id
+
+        def contact(angle: float, standoff: float) -> tuple[np.ndarray, np.ndarray]:
+            """TCP (3,) position and (3, 3) rotation facing the door at ``angle``."""
+            frame_rot = data.xmat[root_id].reshape(3, 3)
+            hinge = data.xpos[door_id]  # on the hinge axis, at the panel's bottom edge
+            u, n = _frame_dirs(frame_rot, angle)
+            offset = DOOR_THICKNESS / 2 + FINGER_HALF_DEPTH + CONTACT_CLEARANCE + standoff
+            pos = hinge + PUSH_RADIUS * u + offset * n
+            pos[2] = hinge[2] + DOOR_HEIGHT - PUSH_BELOW_TOP
+            # Fingers side by side along the panel (closing axis = TCP y parallel to u).
+            yaw = math.atan2(u[0], -u[1])
+            return pos, topdown_rotation(yaw)
+
+        def plan() -> list[Waypoint]:
+            angle = self.door_angle(data)
+            up = np.array([0.0, 0.0, ABOVE])
+            back_pos, rot = contact(angle, BACKOFF)
+            touch_pos, _ = contact(angle, 0.0)
+            target = max(angle - PUSH_LEAD, 0.0)
+            push_pos, push_rot = contact(target, 0.0)
+            closed_pos, closed_rot = contact(0.0, RETREAT)
+            return [
+                Waypoint(back_pos + up, rot, 0.0, max_speed=0.03, tolerance=0.02),
+                Waypoint(back_pos, rot, 0.0, max_speed=0.02, tolerance=0.01),
+                Waypoint(touch_pos, rot, 0.0, max_speed=0.01, tolerance=0.01),
+                Waypoint(push_pos, push_rot, 0.0, max_speed=PUSH_SPEED, tolerance=0.008, hold=2),
+                Waypoint(closed_pos + 0.5 * up, closed_rot, 0.0, max_speed=0.02, tolerance=0.02),
+            ]
+
+        return WaypointExpert(plan, start_pos, start_rot, start_gripper)
