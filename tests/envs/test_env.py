@@ -15,7 +15,7 @@ from lerobot_pointflowmatch.envs.rendering import depth_to_world_points
 from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
-TASK = "open_drawer"
+TASK = "close_door"
 
 
 @pytest.fixture(scope="module")

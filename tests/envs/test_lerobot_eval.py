@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 pytestmark = pytest.mark.slow
-TASK = "open_drawer"
+TASK = "close_door"
 N_POINTS = 64
 
 
@@ -62,6 +62,8 @@ def test_record_train_and_lerobot_eval(tmp_path):
         tmp_path,
     )  # fmt: skip
     result = json.loads((out / "eval_info.json").read_text())
-    assert len(result["per_episode"]) == 2
-    assert all(isinstance(e["success"], bool) for e in result["per_episode"])
-    assert list(out.rglob("*.mp4")), "lerobot-eval wrote no video"
+    overall = result["overall"]
+    assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
+    successes = result["per_task"][0]["metrics"]["successes"]
+    assert len(successes) == 2 and all(isinstance(s, bool) for s in successes)
+    assert overall["video_paths"] and all(Path(p).exists() for p in overall["video_paths"])
