@@ -105,6 +105,7 @@ def record_dataset(
         while kept < num_episodes and tried < max_attempts:
             frames, success = rollout_expert(env, seed + tried)
             tried += 1
+            bar.set_postfix(tried=tried, refresh=False)
             if not success:
                 continue
             for frame in frames:
@@ -112,7 +113,6 @@ def record_dataset(
             dataset.save_episode()
             kept += 1
             bar.update(1)
-            bar.set_postfix(tried=tried)
     finally:
         bar.close()
         dataset.finalize()
