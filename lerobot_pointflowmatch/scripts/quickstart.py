@@ -49,9 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--num-workers",
         type=int,
-        default=0,
-        help="data-loader workers; on 2 cores 0 is fastest: workers compete with the training "
-        "process, and lerobot-train 0.4.4 respawns them every epoch",
+        default=1,
+        help="data-loader workers. LeRobot's loader spends ~25 ms per point-cloud sample, so one "
+        "worker loads while the training process (one torch thread, see --train-threads) computes",
+    )
+    parser.add_argument(
+        "--train-threads",
+        type=int,
+        default=1,
+        help="torch threads of lerobot-train (OMP_NUM_THREADS); more threads than free cores make "
+        "every small op wait on its peers",
     )
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--num-inference-steps", type=int, default=None, help="k at evaluation")
@@ -105,7 +112,12 @@ def main(argv: list[str] | None = None) -> None:
         f"--output_dir={train_dir}",
         *train_overrides,
     ]
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "PYTHONUNBUFFERED": "1"}
+    env = os.environ | {
+        "HF_HUB_OFFLINE": "1",
+        "WANDB_MODE": "disabled",
+        "PYTHONUNBUFFERED": "1",
+        "OMP_NUM_THREADS": str(args.train_threads),
+    }
     train_start = time.perf_counter()
     with open(run_dir / "train.log", "w") as log:
         log.write(" ".join(command) + "\n")

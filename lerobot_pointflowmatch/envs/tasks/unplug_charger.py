@@ -1,0 +1,278 @@
+"""Unplug a charger: grasp the charger plugged into a wall socket and pull it out.
+
+Modelled on RLBench's ``unplug_charger``.
+
+The object (one root body ``socket_wall`` fixed to the world, no joint)
+----------------------------------------------------------------------
+Frame of the root: origin on the table top under the wall block's centre, x pointing
+from the socket's face into the wall (the face looks at the robot, i.e. world -x before
+the random yaw), z up. Sizes (m):
+
+- wall block ``WALL_THICKNESS`` x ``WALL_WIDTH`` x ``WALL_HEIGHT`` = 0.06 x 0.24 x 0.20
+  (a stub of wall standing on the table);
+- socket faceplate (8 mm thick, 8 cm wide, 9 cm tall) on the wall's face, its centre
+  ``SOCKET_HEIGHT`` = 0.12 m above the table, with two dark pin holes (visual only);
+- charger (child body ``charger``): a 6 cm deep x 4 cm wide x 5 cm tall body (800 kg/m^3,
+  about 0.1 kg), two pins (visual only, no collision: at rest they sit inside the
+  faceplate) and a short cable stub (visual only). It slides on a slide joint along the
+  socket's outward axis (the root's -x, positive = pulled out), range 0 ..
+  ``PLUG_TRAVEL`` = 0.15 m, starting at 0 (fully inserted, 1 mm clear of the faceplate).
+  Frictionloss ``PLUG_FRICTIONLOSS`` = 6 N (the pins' grip in the socket: a real pull is
+  needed, a bump is not enough) and damping 10 N s/m (1.5 N more at a 0.15 m/s pull).
+
+A slide joint is a simplification of a free plug: once out, the charger stays on the
+socket's axis (it cannot drop or turn), and the socket's grip does not fade as the pins
+come out. Gravity acts across the joint, so it cannot pull the charger out.
+
+Success: the charger is out by more than ``SUCCESS_DISPLACEMENT`` = 0.05 m (further than
+the pins are long, 1.6 cm, with a wide margin), read from the slide joint.
+
+Expert: a top-down grasp. The charger sticks out of a vertical face 0.12 m above the
+table, where the Panda cannot point its hand level (see :mod:`.open_drawer`: joint 6's
+limit allows a level hand only with the wrist high and far), while pointing down is its
+home posture. Above the charger, fingers closing across the socket's axis onto the
+charger's sides, 3.6 cm in front of the faceplate; descend, close, pull along the axis to
+``PULL_TARGET`` = 0.085 m (the target recomputed every tick from the charger's current
+pose and displacement), release, lift.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.tasks.base import (
+    Task,
+    TaskInfo,
+    Waypoint,
+    WaypointExpert,
+    Workspace,
+    topdown_rotation,
+    yaw_quat,
+)
+
+# --- object layout (root frame, metres)
+WALL_THICKNESS = 0.06
+WALL_WIDTH = 0.24
+# Low enough that the arm's wrist (link 7, 0.045 m radius, from 0.11 m above the TCP)
+# passes over the wall's top while the hand grasps the charger close to the faceplate.
+WALL_HEIGHT = 0.20
+SOCKET_HEIGHT = 0.12  # faceplate and charger centre above the table
+FACEPLATE_HALF = (0.004, 0.04, 0.045)  # (thickness, width, height) / 2
+CHARGER_HALF = (0.03, 0.02, 0.025)  # (depth, width, height) / 2
+CHARGER_GAP = 0.001  # between the inserted charger and the faceplate
+PIN_LENGTH = 0.016
+PIN_Y = 0.009
+PLUG_TRAVEL = 0.15
+GRASP_OFFSET = 0.005  # grasp point: this far from the charger's centre towards its front
+
+# --- joint dynamics
+PLUG_FRICTIONLOSS = 6.0  # N
+PLUG_DAMPING = 10.0  # N s/m
+PLUG_ARMATURE = 0.01  # kg; steadies the light joint
+CHARGER_DENSITY = 800.0  # kg/m^3
+
+# --- randomization (world frame, relative to the robot base): the grasp point then sits
+# at x 0.54-0.63 m, |y| < 0.06 m.
+NOMINAL_XY = (0.66, 0.0)
+XY_RANGE = 0.04  # +- m
+YAW_RANGE = math.radians(15.0)  # +- rad
+
+# --- task / expert
+SUCCESS_DISPLACEMENT = 0.05  # m
+PULL_TARGET = 0.085  # m, what the expert pulls to (margin over the threshold)
+PREGRASP_HEIGHT = 0.10  # m above the grasp point
+LIFT = 0.08  # m, up after releasing
+
+_WALL = (0.85, 0.83, 0.78, 1.0)
+_PLATE = (0.97, 0.97, 0.95, 1.0)
+_HOLE = (0.1, 0.1, 0.1, 1.0)
+_CHARGER = (0.15, 0.16, 0.18, 1.0)
+_PIN = (0.8, 0.7, 0.3, 1.0)
+
+
+def _box(
+    body: mujoco.MjsBody,
+    name: str,
+    center: Sequence[float],
+    half: Sequence[float],
+    rgba: Sequence[float],
+    *,
+    density: float | None = None,
+    visual: bool = False,
+) -> mujoco.MjsGeom:
+    """Add a box (centre and half sizes (3,) in the body frame); ``visual``: no collision, no mass."""
+    geom = body.add_geom()
+    geom.name = name
+    geom.type = mujoco.mjtGeom.mjGEOM_BOX
+    geom.pos = list(center)
+    geom.size = list(half)
+    geom.rgba = list(rgba)
+    geom.group = 0
+    if density is not None:
+        geom.density = density
+    if visual:
+        geom.contype = 0
+        geom.conaffinity = 0
+        geom.density = 0.0
+    return geom
+
+
+class UnplugCharger(Task):
+    """Pull a charger out of a wall socket (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.info = TaskInfo(
+            name="unplug_charger",
+            instruction="unplug the charger from the wall",
+            max_episode_steps=150,
+            workspace=Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35)),
+            extra={"success_displacement_m": SUCCESS_DISPLACEMENT},
+        )
+        self.table_top_z = 0.75
+        self.robot_base = np.array([0.0, 0.0, 0.75])
+        self.root_id = -1
+        self.charger_id = -1
+        self.joint_id = -1
+        self.qpos_adr = -1
+        self.dof_adr = -1
+        self.grasp_site = -1
+        self.yaw = 0.0
+
+    # ------------------------------------------------------------------ model
+
+    def build(self, scene: PandaScene) -> None:
+        self.table_top_z = scene.table_top_z
+        self.robot_base = np.asarray(scene.robot_base, dtype=float).copy()
+        t, h = WALL_THICKNESS / 2, SOCKET_HEIGHT
+
+        root = scene.spec.worldbody.add_body()
+        root.name = "socket_wall"
+        root.pos = [self.robot_base[0] + NOMINAL_XY[0], self.robot_base[1] + NOMINAL_XY[1], self.table_top_z]
+        _box(
+            root,
+            "socket_wall_block",
+            (0.0, 0.0, WALL_HEIGHT / 2),
+            (t, WALL_WIDTH / 2, WALL_HEIGHT / 2),
+            _WALL,
+        )
+        plate_x = -t - FACEPLATE_HALF[0]
+        _box(root, "socket_faceplate", (plate_x, 0.0, h), FACEPLATE_HALF, _PLATE)
+        face = plate_x - FACEPLATE_HALF[0]  # the faceplate's front face
+        for side, y in (("left", PIN_Y), ("right", -PIN_Y)):
+            _box(
+                root,
+                f"socket_hole_{side}",
+                (face - 0.0005, y, h),
+                (0.0005, 0.0025, 0.005),
+                _HOLE,
+                visual=True,
+            )
+
+        charger = root.add_body()
+        charger.name = "charger"
+        charger.pos = [face - CHARGER_GAP - CHARGER_HALF[0], 0.0, h]
+        slide = charger.add_joint()
+        slide.name = "charger_slide"
+        slide.type = mujoco.mjtJoint.mjJNT_SLIDE
+        slide.axis = [-1.0, 0.0, 0.0]  # out of the socket: positive displacement
+        slide.range = [0.0, PLUG_TRAVEL]
+        slide.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        slide.damping = [PLUG_DAMPING, 0.0, 0.0]
+        slide.frictionloss = PLUG_FRICTIONLOSS
+        # Stiffer than MuJoCo's default soft friction (0.02 s), which lets a joint creep at
+        # about 1 cm/s per N of sub-threshold load; 4 ms = two physics steps.
+        slide.solref_friction = [0.004, 1.0]
+        slide.solimp_friction = [0.99, 0.999, 0.001, 0.5, 2.0]
+        slide.armature = PLUG_ARMATURE
+
+        body = _box(charger, "charger_body", (0.0, 0.0, 0.0), CHARGER_HALF, _CHARGER, density=CHARGER_DENSITY)
+        body.friction = [1.0, 0.01, 0.001]
+        back = CHARGER_HALF[0]
+        for side, y in (("left", PIN_Y), ("right", -PIN_Y)):
+            # The pins reach into the faceplate at rest: visual only, or they would collide with it.
+            pin_center = (back + (CHARGER_GAP + PIN_LENGTH) / 2, y, 0.0)
+            pin_half = ((CHARGER_GAP + PIN_LENGTH) / 2, 0.001, 0.004)
+            _box(charger, f"charger_pin_{side}", pin_center, pin_half, _PIN, visual=True)
+        cable = charger.add_geom()
+        cable.name = "charger_cable"
+        cable.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        cable.fromto = [-CHARGER_HALF[0], 0.0, -0.012, -CHARGER_HALF[0] - 0.015, 0.0, -0.012]
+        cable.size = [0.005, 0.0, 0.0]
+        cable.rgba = list(_CHARGER)
+        cable.group = 0
+        cable.contype = 0
+        cable.conaffinity = 0
+        cable.density = 0.0
+
+        site = charger.add_site()
+        site.name = "charger_grasp"
+        site.pos = [-GRASP_OFFSET, 0.0, 0.0]
+        site.size = [0.005, 0.0, 0.0]
+        site.group = 5  # sites are never drawn
+
+        # The slide joint guides the charger; wall contacts could only add jitter.
+        exclude = scene.spec.add_exclude()
+        exclude.bodyname1 = "socket_wall"
+        exclude.bodyname2 = "charger"
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self.root_id = model.body("socket_wall").id
+        self.charger_id = model.body("charger").id
+        self.joint_id = model.joint("charger_slide").id
+        self.qpos_adr = int(model.jnt_qposadr[self.joint_id])
+        self.dof_adr = int(model.jnt_dofadr[self.joint_id])
+        self.grasp_site = model.site("charger_grasp").id
+
+    # ------------------------------------------------------------------ episode
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        dx, dy = rng.uniform(-XY_RANGE, XY_RANGE, size=2)
+        self.yaw = float(rng.uniform(-YAW_RANGE, YAW_RANGE))
+        model.body_pos[self.root_id] = [
+            self.robot_base[0] + NOMINAL_XY[0] + dx,
+            self.robot_base[1] + NOMINAL_XY[1] + dy,
+            self.table_top_z,
+        ]
+        model.body_quat[self.root_id] = yaw_quat(self.yaw)
+        data.qpos[self.qpos_adr] = 0.0  # plugged in
+        data.qvel[self.dof_adr] = 0.0
+
+    def displacement(self, data: mujoco.MjData) -> float:
+        """How far the charger is pulled out of the socket (m), 0 = plugged in."""
+        return float(data.qpos[self.qpos_adr])
+
+    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        return self.displacement(data) > SUCCESS_DISPLACEMENT
+
+    # ------------------------------------------------------------------ expert
+
+    def make_expert(
+        self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
+    ) -> WaypointExpert:
+        up = np.array([0.0, 0.0, 1.0])
+
+        def plan() -> list[Waypoint]:
+            # From the current simulator state: the grasp point on the charger and the
+            # socket's outward axis (the charger body's -x, the joint axis, in world).
+            grasp = data.site_xpos[self.grasp_site].copy()
+            outward = -data.xmat[self.charger_id].reshape(3, 3)[:, 0]
+            # The socket's yaw (its inward axis is the root's x); topdown_rotation(yaw) puts
+            # the closing direction (TCP y) along the socket's lateral axis, across the charger.
+            rot = topdown_rotation(math.atan2(-outward[1], -outward[0]))
+            pulled = grasp + outward * (PULL_TARGET - self.displacement(data))
+            return [
+                Waypoint(grasp + up * PREGRASP_HEIGHT, rot, 1.0, tolerance=0.01),
+                Waypoint(grasp, rot, 1.0, max_speed=0.015, tolerance=0.004),
+                Waypoint(grasp, rot, 0.0, max_speed=0.01, tolerance=0.006, hold=5),  # close
+                Waypoint(pulled, rot, 0.0, max_speed=0.015, tolerance=0.008),
+                Waypoint(pulled, rot, 1.0, max_speed=0.01, tolerance=0.01, hold=3),  # release
+                Waypoint(pulled + up * LIFT, rot, 1.0, tolerance=0.01),
+            ]
+
+        pos, rot = handles.tcp_pose(data)
+        return WaypointExpert(plan, pos, rot, handles.finger_opening(data) / FINGER_MAX)
