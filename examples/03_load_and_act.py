@@ -1,6 +1,6 @@
 """Load a trained checkpoint with its saved processors and act on an observation.
 
-    python examples/03_load_and_act.py outputs/train/pfm_synthetic_cpu/checkpoints/last/pretrained_model
+python examples/03_load_and_act.py outputs/train/pfm_synthetic_cpu/checkpoints/last/pretrained_model
 """
 
 from __future__ import annotations

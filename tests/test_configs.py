@@ -38,6 +38,7 @@ def test_paper_preset_has_the_papers_numbers():
     assert config.horizon == 32 and config.n_obs_steps == 2 and config.n_action_steps == 1
     assert config.num_inference_steps == 50 and config.optimizer_lr == pytest.approx(3e-5)
     assert config.frame_stride == 3 and run["batch_size"] == 128
+    assert config.prediction_type == "velocity"  # the paper regresses the velocity
     assert config.loss_weight_xyz == 10 and config.loss_weight_rot6d == 10 and config.loss_weight_gripper == 1
 
 

@@ -24,23 +24,27 @@ def test_pfm_synthetic_writes_and_refuses_to_overwrite(tmp_path, capsys):
     assert json.loads(marker.read_text())["total_episodes"] == 1
 
 
-def test_quickstart_refuses_existing_output_and_unknown_flags(tmp_path):
+def test_quickstart_refuses_existing_output_and_bad_arguments(tmp_path):
     (tmp_path / "keep.txt").write_text("user data")
     with pytest.raises(SystemExit, match="already exists"):
         quickstart.main(["--output-dir", str(tmp_path)])
     assert (tmp_path / "keep.txt").read_text() == "user data"
     with pytest.raises(SystemExit, match="unknown arguments"):
         quickstart.main(["--output-dir", str(tmp_path / "new"), "--dataset.root=x"])
+    with pytest.raises(ValueError, match="Unknown task 'fold_laundry'"):
+        quickstart.main(["--output-dir", str(tmp_path / "new"), "--task", "fold_laundry"])
+    assert not (tmp_path / "new").exists()
 
 
 @pytest.mark.slow
 def test_quickstart_end_to_end_tiny(tmp_path, capsys):
+    """The main job through the real CLIs (pfm-record, lerobot-train, lerobot-eval), tiny."""
     run = tmp_path / "run"
     quickstart.main(
         [
             "--output-dir", str(run),
-            "--num-episodes", "3",
-            "--points", "64",
+            "--num-episodes", "2",
+            "--points", "32",
             "--steps", "10",
             "--batch-size", "8",
             "--eval-episodes", "2",
@@ -48,13 +52,10 @@ def test_quickstart_end_to_end_tiny(tmp_path, capsys):
         ]
     )  # fmt: skip
     out = capsys.readouterr().out
-    assert "success rate:" in out and "checkpoint:" in out
-    summary = json.loads((run / "eval_info.json").read_text())
-    assert summary["eval_episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
-    assert (run / "train" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").exists()
-    assert (
-        json.loads((run / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())[
-            "horizon"
-        ]
-        == 8
-    )
+    assert "close_door: success" in out and "checkpoint:" in out and "videos:" in out
+    result = json.loads((run / "result.json").read_text())
+    assert result["eval_episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0 and result["demos"] == 2
+    model = run / "train" / "checkpoints" / "last" / "pretrained_model"
+    assert (model / "model.safetensors").exists()
+    assert json.loads((model / "config.json").read_text())["horizon"] == 8
+    assert list((run / "eval" / "videos").rglob("*.mp4"))

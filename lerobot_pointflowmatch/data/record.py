@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from lerobot_pointflowmatch.data.synthetic import dataset_features
 
@@ -100,6 +101,9 @@ def record_dataset(
     )
     max_attempts = max_attempts or 2 * num_episodes
     kept = tried = 0
+    # The per-frame tensors are small: extra torch threads only contend with the renderer's.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     bar = tqdm(total=num_episodes, desc=f"recording {task}", unit="episode", disable=not progress)
     try:
         while kept < num_episodes and tried < max_attempts:
@@ -114,6 +118,7 @@ def record_dataset(
             kept += 1
             bar.update(1)
     finally:
+        torch.set_num_threads(threads)
         bar.close()
         dataset.finalize()
         env.close()

@@ -64,9 +64,9 @@ class PointFlowMatchConfig(PreTrainedConfig):
 
     Objective and inference:
         objective: "cfm" (Euclidean conditional flow matching).
-        prediction_type: "velocity" (the paper's: the network outputs the flow's velocity) or
-            "sample" (it outputs the clean action chunk, from which the velocity follows; the
-            same flow, learned much faster by a small network: see ``flows/cfm.py``).
+        prediction_type: "sample" (the CPU preset: the network outputs the clean action chunk,
+            from which the velocity follows; the same flow, learned much faster by a small
+            network, see ``flows/cfm.py``) or "velocity" (the paper's: it outputs the velocity).
         num_inference_steps: k Euler steps at inference; change it at eval time freely.
         integration_schedule: "uniform" or "exponential" (steps shrink as exp(-decay i / k),
             the reference implementation's choice).
@@ -112,7 +112,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
     time_embed_dim: int = 64
 
     objective: str = "cfm"
-    prediction_type: str = "velocity"
+    prediction_type: str = "sample"
     num_inference_steps: int = 10
     integration_schedule: str = "uniform"
     schedule_decay: float = 4.0
