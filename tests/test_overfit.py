@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import build, episode_samples, tiny_config, train
+from policy_helpers import build, episode_samples, tiny_config, train
 
 SCENES = range(8)
 STEPS = 700

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 import torch
-from conftest import N_POINTS, build, episode_samples, tiny_config, train
+from policy_helpers import N_POINTS, build, episode_samples, tiny_config, train
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
 from lerobot_pointflowmatch.geometry.rotations import rot6d_to_matrix

@@ -1,125 +1,16 @@
-"""The ``open_drawer`` task: cabinet model, seeded resets, success test and scripted expert."""
+"""What is particular to ``open_drawer``: the tilted grasp and the pads hooking the bar.
+
+The checks every task shares (model, seeded resets, workspace, success, expert, the slide
+holding below its friction) are in ``test_tasks.py``.
+"""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
-import pytest
+from test_tasks import expert_contacts
 
-from lerobot_pointflowmatch.envs.ee import make_ee_vector
-from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE
-from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
-from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
-from lerobot_pointflowmatch.envs.tasks.open_drawer import (
-    DRAWER_TRAVEL,
-    SUCCESS_OPENING,
-    OpenDrawer,
-    tilted_grasp_rotation,
-)
-
-
-@pytest.fixture(scope="module")
-def sim() -> TaskSim:
-    return TaskSim("open_drawer")
-
-
-def _object_bodies(model: mujoco.MjModel, root: int) -> list[int]:
-    return [b for b in range(model.nbody) if model.body_rootid[b] == root]
-
-
-def _object_corners(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> np.ndarray:
-    """(N, 3) world corners of the bounding boxes of every geom of the object."""
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    corners = []
-    for body in _object_bodies(model, root):
-        for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body]):
-            center, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
-            local = center + signs * half
-            corners.append(local @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g])
-    return np.concatenate(corners)
-
-
-def test_registered_and_info():
-    assert TASKS["open_drawer"].endswith(":OpenDrawer")
-    task = make_task("open_drawer")
-    assert isinstance(task, OpenDrawer)
-    assert task.info.name == "open_drawer"
-    assert task.info.instruction == "open the drawer"
-    assert 100 <= task.info.max_episode_steps <= 300
-    assert 0.0 < SUCCESS_OPENING < DRAWER_TRAVEL
-
-
-def test_model_structure(sim: TaskSim):
-    m, task = sim.model, sim.task
-    root = task.root_id
-    assert m.body_parentid[root] == 0 and m.body_jntnum[root] == 0  # fixed to the world
-    assert m.body_parentid[task.drawer_id] == root
-    assert m.jnt_type[task.joint_id] == mujoco.mjtJoint.mjJNT_SLIDE
-    np.testing.assert_allclose(m.jnt_range[task.joint_id], [0.0, DRAWER_TRAVEL])
-    assert m.dof_damping[task.dof_adr] > 0 and m.dof_frictionloss[task.dof_adr] > 0
-    for body in _object_bodies(m, root):
-        geoms = range(m.body_geomadr[body], m.body_geomadr[body] + m.body_geomnum[body])
-        assert all(m.geom_group[g] == 0 for g in geoms)
-        assert all(m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH for g in geoms)
-
-
-def test_not_success_after_reset(sim: TaskSim):
-    for seed in range(5):
-        sim.reset(seed)
-        assert sim.task.opening(sim.data) == 0.0
-        assert not sim.is_success()
-
-
-def test_reset_is_seeded(sim: TaskSim):
-    m, d, task = sim.model, sim.data, sim.task
-
-    def snapshot(seed: int) -> tuple[np.ndarray, ...]:
-        sim.reset(seed)
-        handle = d.site_xpos[task.handle_site].copy()
-        return d.qpos.copy(), m.body_pos[task.root_id].copy(), m.body_quat[task.root_id].copy(), handle
-
-    a, b, c = snapshot(3), snapshot(3), snapshot(4)
-    for x, y in zip(a, b, strict=True):
-        np.testing.assert_array_equal(x, y)
-    assert not np.allclose(a[1], c[1]) and not np.allclose(a[2], c[2]) and not np.allclose(a[3], c[3])
-
-
-def test_object_in_workspace_and_clear_of_robot(sim: TaskSim):
-    m, d, task = sim.model, sim.data, sim.task
-    low, high = np.array(task.info.workspace.low), np.array(task.info.workspace.high)
-    for seed in range(10):
-        for opening in (0.0, DRAWER_TRAVEL):  # closed, and pulled all the way out
-            sim.reset(seed)
-            d.qpos[task.qpos_adr] = opening
-            mujoco.mj_forward(m, d)
-            corners = _object_corners(m, d, task.root_id)
-            assert (corners >= low - 1e-9).all() and (corners <= high + 1e-9).all(), seed
-        sim.reset(seed)
-        robot_contacts = [
-            c
-            for c in d.contact[: d.ncon]
-            if (m.geom_contype[c.geom1] == ROBOT_CONTYPE) != (m.geom_contype[c.geom2] == ROBOT_CONTYPE)
-        ]
-        assert robot_contacts == [], seed
-        # The handle sits in the arm's reach and in front of the robot.
-        handle = d.site_xpos[task.handle_site]
-        assert 0.45 < handle[0] < 0.65 and abs(handle[1]) < 0.15
-
-
-def test_handle_seen_by_cameras(sim: TaskSim):
-    m, d, task = sim.model, sim.data, sim.task
-    height, width = 240, 320
-    for seed in range(5):
-        sim.reset(seed)
-        handle = d.site_xpos[task.handle_site]
-        for name in ("left_shoulder", "right_shoulder", "overhead"):
-            cam = m.camera(name).id
-            K, T = camera_intrinsics(m, cam, height, width), camera_extrinsics(d, cam)
-            p = T[:3, :3].T @ (handle - T[:3, 3])
-            assert p[2] > 0, name
-            u, v = (K @ (p / p[2]))[:2]
-            assert 0 <= u < width and 0 <= v < height, (name, u, v)
+from lerobot_pointflowmatch.envs.tasks.open_drawer import tilted_grasp_rotation
 
 
 def test_tilted_grasp_rotation():
@@ -131,53 +22,7 @@ def test_tilted_grasp_rotation():
     assert rot[2, 1] > 0  # closing direction in the vertical plane, pointing up
 
 
-def test_drawer_holds_and_moves_under_force(sim: TaskSim):
-    m, d, task = sim.model, sim.data, sim.task
-    moved = []
-    for force in (1.0, 5.0):  # below and above the 1.5 N frictionloss
-        sim.reset(0)
-        pull = -d.xmat[task.drawer_id].reshape(3, 3)[:, 0]
-        d.xfrc_applied[task.drawer_id, :3] = force * pull
-        mujoco.mj_step(m, d, 250)  # 0.5 s
-        d.xfrc_applied[:] = 0.0
-        moved.append(task.opening(d))
-    assert moved[0] < 0.002 and moved[1] > 0.05
-
-
-def test_hold_still_does_not_succeed(sim: TaskSim):
-    for seed in (0, 1):
-        sim.reset(seed)
-        pos, rot = sim.handles.tcp_pose(sim.data)
-        action = make_ee_vector(pos, rot, 1.0).astype(np.float32)
-        for _ in range(40):
-            sim.step(action)
-            assert not sim.is_success()
-        assert sim.task.opening(sim.data) < 1e-3
-
-
-@pytest.mark.parametrize("seed", [0, 17, 42])
-def test_expert_opens_the_drawer(sim: TaskSim, seed: int):
-    success, ticks = sim.run_expert(seed)
-    assert success, seed
-    assert ticks < sim.task.info.max_episode_steps
-    assert sim.task.opening(sim.data) > SUCCESS_OPENING
-
-
-def test_expert_actions_are_smooth_and_use_contact(sim: TaskSim):
-    m, d, task = sim.model, sim.data, sim.task
-    sim.reset(5)
-    expert = task.make_expert(m, d, sim.handles)
-    previous = sim.handles.tcp_pose(d)[0]
-    pad_touch = False
-    pads = {m.geom(f"{side}_pad").id for side in ("left", "right")}
-    bar = m.geom("drawer_handle_bar").id
-    for _ in range(task.info.max_episode_steps):
-        action = expert.act(sim.handles.tcp_pose(d)[0])
-        assert np.linalg.norm(action[:3] - previous) <= 0.03 + 1e-6  # bounded speed
-        previous = action[:3].astype(float)
-        sim.step(action)
-        pairs = [{c.geom1, c.geom2} for c in d.contact[: d.ncon]]
-        pad_touch |= any(pair & pads and bar in pair for pair in pairs)
-        if sim.is_success():
-            break
-    assert sim.is_success() and pad_touch
+def test_expert_pulls_with_both_pads_on_the_handle_bar():
+    sim = TaskSim("open_drawer")
+    assert {("left_pad", "drawer_handle_bar"), ("right_pad", "drawer_handle_bar")} <= expert_contacts(sim, 5)
+    assert sim.is_success()

@@ -19,13 +19,16 @@ World frame: z up, the table top at ``scene.table_top_z``, the robot base at
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import roma
+import torch
 
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
-from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,35 @@ class Waypoint:
     hold: int = 0
 
 
+def pinch_and_pull(
+    pregrasp: np.ndarray,
+    grasp: np.ndarray,
+    pulled: np.ndarray,
+    retreat: np.ndarray,
+    rot: np.ndarray,
+    open_fraction: float,
+    pull_speed: float,
+) -> list[Waypoint]:
+    """The six waypoints of grasping a part and pulling it along its joint, all at ``rot``.
+
+    Move to ``pregrasp``, slide in slowly to ``grasp`` with the fingers at
+    ``open_fraction``, close (5 ticks held so the fingers settle), pull to ``pulled`` at
+    ``pull_speed`` (m per tick), open (3 ticks held), move away to ``retreat``. Positions
+    are (3,) world points, ``rot`` a (3, 3) TCP orientation; the tolerances are loose while
+    moving freely (1 cm) and tight at the grasp (4 mm).
+    """
+    return [
+        Waypoint(pregrasp, rot, open_fraction, tolerance=0.01),
+        Waypoint(grasp, rot, open_fraction, max_speed=0.015, tolerance=0.004),
+        Waypoint(grasp, rot, 0.0, max_speed=0.01, tolerance=0.006, hold=5),  # close
+        Waypoint(pulled, rot, 0.0, max_speed=pull_speed, tolerance=0.008),
+        Waypoint(pulled, rot, open_fraction, max_speed=0.01, tolerance=0.01, hold=3),  # release
+        Waypoint(retreat, rot, open_fraction, tolerance=0.01),
+    ]
+
+
 class WaypointExpert:
-    """Follows a list of waypoints produced on the fly by ``plan(step) -> list[Waypoint]``.
+    """Follows a list of waypoints produced on the fly by ``plan() -> list[Waypoint]``.
 
     The plan is recomputed every tick from the true simulator state, so a waypoint that
     depends on a moving part (a drawer handle being pulled) follows it. The action is the
@@ -91,13 +121,29 @@ class WaypointExpert:
     ``max_turn`` (smooth, bounded actions that a policy can learn), not the raw waypoint.
     """
 
-    def __init__(self, plan, start_pos: np.ndarray, start_rot: np.ndarray, start_gripper: float):
+    def __init__(
+        self,
+        plan: Callable[[], list[Waypoint]],
+        start_pos: np.ndarray,
+        start_rot: np.ndarray,
+        start_gripper: float,
+    ):
         self.plan = plan
         self.index = 0
         self.held = 0
         self.pos = np.asarray(start_pos, dtype=float).copy()
         self.rot = np.asarray(start_rot, dtype=float).copy()
         self.gripper = float(start_gripper)
+
+    @classmethod
+    def from_robot(
+        cls, plan: Callable[[], list[Waypoint]], data: mujoco.MjData, handles: PandaHandles
+    ) -> WaypointExpert:
+        """An expert whose commanded pose starts where the robot is: its measured (3,) TCP
+        position, (3, 3) orientation and gripper opening (fraction of ``FINGER_MAX``), so
+        the first action does not jump."""
+        pos, rot = handles.tcp_pose(data)
+        return cls(plan, pos, rot, handles.finger_opening(data) / FINGER_MAX)
 
     @property
     def done(self) -> bool:
@@ -130,15 +176,13 @@ class WaypointExpert:
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) of the rotation between two (3, 3) rotation matrices."""
     cos = (np.trace(a.T @ b) - 1.0) / 2.0
     return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def _turn_toward(current: np.ndarray, target: np.ndarray, max_turn: float) -> np.ndarray:
-    """Rotate ``current`` toward ``target`` by at most ``max_turn`` rad (geodesic)."""
-    import roma
-    import torch
-
+    """Rotate the (3, 3) ``current`` toward ``target`` by at most ``max_turn`` rad (geodesic)."""
     relative = torch.from_numpy(current.T @ target)
     rotvec = roma.rotmat_to_rotvec(relative)
     angle = float(rotvec.norm())

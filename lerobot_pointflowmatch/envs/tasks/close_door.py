@@ -44,7 +44,7 @@ import math
 import mujoco
 import numpy as np
 
-from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
 from lerobot_pointflowmatch.envs.tasks.base import (
     Task,
     TaskInfo,
@@ -52,7 +52,14 @@ from lerobot_pointflowmatch.envs.tasks.base import (
     WaypointExpert,
     Workspace,
     topdown_rotation,
-    yaw_quat,
+)
+from lerobot_pointflowmatch.envs.tasks.building import (
+    JointRef,
+    add_box,
+    add_geom,
+    add_joint,
+    add_root,
+    randomize_root_pose,
 )
 
 # --- geometry (m)
@@ -117,28 +124,14 @@ class CloseDoor(Task):
         )
         self.root_id = -1
         self.door_id = -1
-        self.qpos_adr = -1
-        self.dof_adr = -1
+        self.joint = JointRef(-1, -1, -1)
         self.initial_angle = 0.0
 
     # ------------------------------------------------------------------ model
 
     def build(self, scene: PandaScene) -> None:
-        z0 = scene.table_top_z
-        root = scene.spec.worldbody.add_body()
-        root.name = "door_frame"
-        root.pos = [FRAME_XY[0], FRAME_XY[1], z0]
+        root = add_root(scene, "door_frame", FRAME_XY)
         frame_rgba = [0.35, 0.25, 0.18, 1.0]
-
-        def box(body, name: str, pos, half, rgba) -> mujoco.MjsGeom:
-            geom = body.add_geom()
-            geom.name = name
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
-            geom.pos = list(pos)
-            geom.size = list(half)
-            geom.rgba = rgba
-            geom.group = 0
-            return geom
 
         post_top = DOOR_LIFT + DOOR_HEIGHT  # posts end level with the door: the hand passes above
         # The frame is welded to the world, so MuJoCo DOES collide it with the door (no
@@ -146,72 +139,74 @@ class CloseDoor(Task):
         # axis, clear of the barrel (r 8 mm) and of the panel's swinging corner (r 11 mm).
         post_y = HINGE_Y + 0.015 + POST_SIZE / 2
         span = post_y + POST_SIZE / 2
-        box(root, "door_sill", (0, 0, SILL_HEIGHT / 2), (0.04, span, SILL_HEIGHT / 2), frame_rgba)
+        add_box(root, "door_sill", (0, 0, SILL_HEIGHT / 2), (0.04, span, SILL_HEIGHT / 2), frame_rgba)
         for name, y in (("door_hinge_post", post_y), ("door_stop_post", -post_y)):
             half_z = (post_top - SILL_HEIGHT) / 2
-            box(root, name, (0, y, SILL_HEIGHT + half_z), (POST_SIZE / 2, POST_SIZE / 2, half_z), frame_rgba)
+            post_half = (POST_SIZE / 2, POST_SIZE / 2, half_z)
+            add_box(root, name, (0, y, SILL_HEIGHT + half_z), post_half, frame_rgba)
 
         door = root.add_body()
         door.name = "door"
         door.pos = [0.0, HINGE_Y, DOOR_LIFT]  # on the hinge axis, at the panel's bottom
-        hinge = door.add_joint()
-        hinge.name = "door_hinge"
-        hinge.type = mujoco.mjtJoint.mjJNT_HINGE
-        hinge.axis = [0.0, 0.0, -1.0]  # positive angle swings the free edge toward the robot (-x)
-        hinge.range = [0.0, MAX_ANGLE]
-        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        hinge.damping = [HINGE_DAMPING, 0.0, 0.0]
-        hinge.frictionloss = HINGE_FRICTION
-        hinge.armature = HINGE_ARMATURE
-        panel = box(
+        add_joint(
+            door,
+            "door_hinge",
+            mujoco.mjtJoint.mjJNT_HINGE,
+            (0.0, 0.0, -1.0),  # positive angle swings the free edge toward the robot (-x)
+            (0.0, MAX_ANGLE),
+            damping=HINGE_DAMPING,
+            frictionloss=HINGE_FRICTION,
+            armature=HINGE_ARMATURE,
+            # MuJoCo's default soft friction is enough here: the hinge axis is vertical, so
+            # gravity puts no steady torque on it to creep under.
+            stiff_friction=False,
+        )
+        add_box(
             door,
             "door_panel",
             (0.0, -(HINGE_GAP + DOOR_WIDTH / 2), DOOR_HEIGHT / 2),
             (DOOR_THICKNESS / 2, DOOR_WIDTH / 2, DOOR_HEIGHT / 2),
             [0.8, 0.68, 0.5, 1.0],
+            mass=DOOR_MASS,
         )
-        panel.mass = DOOR_MASS
-        barrel = door.add_geom()  # hinge barrel (the hinge post keeps clear of it)
-        barrel.name = "door_hinge_barrel"
-        barrel.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-        barrel.size = [0.008, DOOR_HEIGHT * 0.4, 0.0]
-        barrel.pos = [0.0, 0.0, DOOR_HEIGHT / 2]
-        barrel.rgba = [0.5, 0.5, 0.52, 1.0]
-        barrel.mass = 0.05
-        barrel.group = 0
+        cyl = mujoco.mjtGeom.mjGEOM_CYLINDER
+        add_geom(  # hinge barrel (the hinge post keeps clear of it)
+            door,
+            "door_hinge_barrel",
+            cyl,
+            [0.5, 0.5, 0.52, 1.0],
+            pos=(0.0, 0.0, DOOR_HEIGHT / 2),
+            size=(0.008, DOOR_HEIGHT * 0.4, 0.0),
+            mass=0.05,
+        )
         # A knob on the far face only, so it never meets the pushing fingers.
-        knob = door.add_geom()
-        knob.name = "door_knob"
-        knob.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-        knob.size = [0.012, 0.012, 0.0]
-        knob.quat = [math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0]  # axis along x
-        knob.pos = [DOOR_THICKNESS / 2 + 0.012, -(HINGE_GAP + 0.85 * DOOR_WIDTH), DOOR_HEIGHT * 0.5]
-        knob.rgba = [0.75, 0.7, 0.3, 1.0]
-        knob.mass = 0.05
-        knob.group = 0
+        add_geom(
+            door,
+            "door_knob",
+            cyl,
+            [0.75, 0.7, 0.3, 1.0],
+            pos=(DOOR_THICKNESS / 2 + 0.012, -(HINGE_GAP + 0.85 * DOOR_WIDTH), DOOR_HEIGHT * 0.5),
+            size=(0.012, 0.012, 0.0),
+            quat=(math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0),  # axis along x
+            mass=0.05,
+        )
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.root_id = model.body("door_frame").id
         self.door_id = model.body("door").id
-        joint = model.joint("door_hinge")
-        self.qpos_adr = int(joint.qposadr[0])
-        self.dof_adr = int(joint.dofadr[0])
+        self.joint = JointRef.lookup(model, "door_hinge")
 
     # ------------------------------------------------------------------ episode
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        dx, dy = rng.uniform(-POS_NOISE, POS_NOISE, size=2)
-        yaw = rng.uniform(-YAW_NOISE, YAW_NOISE)
-        angle = rng.uniform(*OPEN_RANGE)
-        model.body_pos[self.root_id, :2] = (FRAME_XY[0] + dx, FRAME_XY[1] + dy)
-        model.body_quat[self.root_id] = yaw_quat(yaw)
-        data.qpos[self.qpos_adr] = angle
-        data.qvel[self.dof_adr] = 0.0
-        self.initial_angle = float(angle)
+        randomize_root_pose(model, self.root_id, FRAME_XY, POS_NOISE, YAW_NOISE, rng)
+        angle = float(rng.uniform(*OPEN_RANGE))
+        self.joint.set(data, angle)
+        self.initial_angle = angle
 
     def door_angle(self, data: mujoco.MjData) -> float:
         """Current hinge angle (rad): 0 closed, positive open."""
-        return float(data.qpos[self.qpos_adr])
+        return self.joint.value(data)
 
     def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         return self.door_angle(data) < SUCCESS_ANGLE
@@ -221,8 +216,6 @@ class CloseDoor(Task):
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
-        start_pos, start_rot = handles.tcp_pose(data)
-        start_gripper = handles.finger_opening(data) / FINGER_MAX
         root_id, door_id = self.root_id, self.door_id
 
         def contact(angle: float, standoff: float) -> tuple[np.ndarray, np.ndarray]:
@@ -253,4 +246,4 @@ class CloseDoor(Task):
                 Waypoint(closed_pos + 0.5 * up, closed_rot, 0.0, max_speed=0.02, tolerance=0.02),
             ]
 
-        return WaypointExpert(plan, start_pos, start_rot, start_gripper)
+        return WaypointExpert.from_robot(plan, data, handles)

@@ -47,7 +47,7 @@ import math
 import mujoco
 import numpy as np
 
-from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
 from lerobot_pointflowmatch.envs.tasks.base import (
     Task,
     TaskInfo,
@@ -55,7 +55,13 @@ from lerobot_pointflowmatch.envs.tasks.base import (
     WaypointExpert,
     Workspace,
     topdown_rotation,
-    yaw_quat,
+)
+from lerobot_pointflowmatch.envs.tasks.building import (
+    JointRef,
+    add_box,
+    add_joint,
+    add_root,
+    randomize_root_pose,
 )
 
 # --- geometry (m)
@@ -74,10 +80,6 @@ MAX_ANGLE = 2.0  # rad (115 deg): the back stop
 HINGE_DAMPING = 0.2  # N m s / rad
 HINGE_FRICTION = 0.3  # N m, above the lid's largest weight torque (0.22 N m): a stiff hinge
 HINGE_ARMATURE = 0.002  # kg m^2
-# Stiff, hard impedance for the hinge's dry friction (MuJoCo's default lets a loaded joint
-# creep): a lid released at 45 deg sags by about 0.05 deg per second.
-FRICTION_SOLREF = (0.004, 1.0)  # time constant (s), damping ratio
-FRICTION_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 
 # --- episode randomization
 BOX_XY = (0.50, 0.0)
@@ -124,84 +126,62 @@ class OpenBox(Task):
         )
         self.root_id = -1
         self.lid_id = -1
-        self.qpos_adr = -1
-        self.dof_adr = -1
+        self.joint = JointRef(-1, -1, -1)
 
     # ------------------------------------------------------------------ model
 
     def build(self, scene: PandaScene) -> None:
-        root = scene.spec.worldbody.add_body()
-        root.name = "box"
-        root.pos = [BOX_XY[0], BOX_XY[1], scene.table_top_z]
+        root = add_root(scene, "box", BOX_XY)
         wall_rgba = [0.55, 0.38, 0.22, 1.0]
 
-        def box(body, name: str, pos, half, rgba) -> mujoco.MjsGeom:
-            geom = body.add_geom()
-            geom.name = name
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
-            geom.pos = list(pos)
-            geom.size = list(half)
-            geom.rgba = rgba
-            geom.group = 0
-            return geom
-
         dx, dy, h = BOX_DEPTH / 2, BOX_WIDTH / 2, BOX_HEIGHT
-        box(root, "box_bottom", (0, 0, WALL / 2), (dx, dy, WALL / 2), wall_rgba)
+        add_box(root, "box_bottom", (0, 0, WALL / 2), (dx, dy, WALL / 2), wall_rgba)
         wall_z, wall_hz = (h + WALL) / 2, (h - WALL) / 2
-        box(root, "box_front", (-dx + WALL / 2, 0, wall_z), (WALL / 2, dy, wall_hz), wall_rgba)
-        box(root, "box_back", (dx - WALL / 2, 0, wall_z), (WALL / 2, dy, wall_hz), wall_rgba)
+        add_box(root, "box_front", (-dx + WALL / 2, 0, wall_z), (WALL / 2, dy, wall_hz), wall_rgba)
+        add_box(root, "box_back", (dx - WALL / 2, 0, wall_z), (WALL / 2, dy, wall_hz), wall_rgba)
         for name, y in (("box_left", dy - WALL / 2), ("box_right", -dy + WALL / 2)):
-            box(root, name, (0, y, wall_z), (dx - WALL, WALL / 2, wall_hz), wall_rgba)
+            add_box(root, name, (0, y, wall_z), (dx - WALL, WALL / 2, wall_hz), wall_rgba)
 
         lid = root.add_body()
         lid.name = "box_lid"
         lid.pos = [dx, 0.0, h + LID_GAP]  # on the hinge axis: back edge of the lid's underside
-        hinge = lid.add_joint()
-        hinge.name = "box_hinge"
-        hinge.type = mujoco.mjtJoint.mjJNT_HINGE
-        hinge.axis = [0.0, 1.0, 0.0]  # positive angle lifts the front edge (toward -x) up
-        hinge.range = [0.0, MAX_ANGLE]
-        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        hinge.damping = [HINGE_DAMPING, 0.0, 0.0]
-        hinge.frictionloss = HINGE_FRICTION
-        # MuJoCo's dry friction is a soft constraint that creeps under a steady load.
-        hinge.solref_friction = list(FRICTION_SOLREF)
-        hinge.solimp_friction = list(FRICTION_SOLIMP)
-        hinge.armature = HINGE_ARMATURE
-        plate = box(
-            lid, "box_lid", (-dx, 0.0, LID_THICKNESS / 2), (dx, dy, LID_THICKNESS / 2), [0.72, 0.52, 0.3, 1.0]
+        add_joint(
+            lid,
+            "box_hinge",
+            mujoco.mjtJoint.mjJNT_HINGE,
+            (0.0, 1.0, 0.0),  # positive angle lifts the front edge (toward -x) up
+            (0.0, MAX_ANGLE),
+            damping=HINGE_DAMPING,
+            frictionloss=HINGE_FRICTION,
+            armature=HINGE_ARMATURE,
+            stiff_friction=True,  # the lid's weight loads the hinge at every open angle
         )
-        plate.mass = LID_MASS
+        lid_center, lid_half = (-dx, 0.0, LID_THICKNESS / 2), (dx, dy, LID_THICKNESS / 2)
+        add_box(lid, "box_lid", lid_center, lid_half, [0.72, 0.52, 0.3, 1.0], mass=LID_MASS)
         hx, hy, hz = HANDLE_SIZE
-        handle = box(
+        add_box(
             lid,
             "box_handle",
             (-BOX_DEPTH + hx / 2, 0.0, LID_THICKNESS + hz / 2),
             (hx / 2, hy / 2, hz / 2),
             [0.25, 0.35, 0.6, 1.0],
+            mass=HANDLE_MASS,
         )
-        handle.mass = HANDLE_MASS
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.root_id = model.body("box").id
         self.lid_id = model.body("box_lid").id
-        joint = model.joint("box_hinge")
-        self.qpos_adr = int(joint.qposadr[0])
-        self.dof_adr = int(joint.dofadr[0])
+        self.joint = JointRef.lookup(model, "box_hinge")
 
     # ------------------------------------------------------------------ episode
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        dx, dy = rng.uniform(-POS_NOISE, POS_NOISE, size=2)
-        yaw = rng.uniform(-YAW_NOISE, YAW_NOISE)
-        model.body_pos[self.root_id, :2] = (BOX_XY[0] + dx, BOX_XY[1] + dy)
-        model.body_quat[self.root_id] = yaw_quat(yaw)
-        data.qpos[self.qpos_adr] = 0.0
-        data.qvel[self.dof_adr] = 0.0
+        randomize_root_pose(model, self.root_id, BOX_XY, POS_NOISE, YAW_NOISE, rng)
+        self.joint.set(data, 0.0)  # closed
 
     def lid_angle(self, data: mujoco.MjData) -> float:
         """Current lid angle (rad): 0 closed, pi / 2 upright."""
-        return float(data.qpos[self.qpos_adr])
+        return self.joint.value(data)
 
     def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         return self.lid_angle(data) > SUCCESS_ANGLE
@@ -211,8 +191,6 @@ class OpenBox(Task):
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
-        start_pos, start_rot = handles.tcp_pose(data)
-        start_gripper = handles.finger_opening(data) / FINGER_MAX
         root_id, lid_id = self.root_id, self.lid_id
         up = np.array([0.0, 0.0, 1.0])
         hx, _, hz = HANDLE_SIZE
@@ -275,4 +253,4 @@ class OpenBox(Task):
                 Waypoint(end_pos + 0.5 * above, push_rot, 0.0, max_speed=0.02, tolerance=0.02),
             ]
 
-        return WaypointExpert(plan, start_pos, start_rot, start_gripper)
+        return WaypointExpert.from_robot(plan, data, handles)

@@ -47,19 +47,28 @@ from the handle's current position and the drawer's opening), release, back off.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
-from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
 from lerobot_pointflowmatch.envs.tasks.base import (
     Task,
     TaskInfo,
     Waypoint,
     WaypointExpert,
     Workspace,
-    yaw_quat,
+    pinch_and_pull,
+)
+from lerobot_pointflowmatch.envs.tasks.building import (
+    JointRef,
+    add_box_between,
+    add_joint,
+    add_root,
+    add_segment,
+    add_site,
+    exclude_contacts,
+    randomize_root_pose,
 )
 
 # --- object layout (root frame, metres)
@@ -99,6 +108,7 @@ APPROACH_PITCH = math.radians(45.0)  # below horizontal
 PREGRASP_DISTANCE = 0.10  # m before the bar, along the approach axis
 APPROACH_OPEN = 0.7  # open fraction while approaching: the far finger stays clear of the front
 RETREAT = 0.10  # m, back along the approach axis after releasing
+PULL_SPEED = 0.02  # m per control tick while pulling
 
 _WOOD = (0.55, 0.38, 0.24, 1.0)
 _DRAWER = (0.72, 0.55, 0.38, 1.0)
@@ -125,51 +135,6 @@ def tilted_grasp_rotation(inward: np.ndarray, pitch: float) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
-def _box(
-    body: mujoco.MjsBody,
-    name: str,
-    lo: Sequence[float],
-    hi: Sequence[float],
-    rgba: Sequence[float],
-    density: float | None = None,
-) -> mujoco.MjsGeom:
-    """Add a box spanning the corners ``lo`` .. ``hi`` (3,) in the body frame."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    geom = body.add_geom()
-    geom.name = name
-    geom.type = mujoco.mjtGeom.mjGEOM_BOX
-    geom.pos = list((lo + hi) / 2)
-    geom.size = list((hi - lo) / 2)
-    geom.rgba = list(rgba)
-    geom.group = 0
-    if density is not None:
-        geom.density = density
-    return geom
-
-
-def _segment(
-    body: mujoco.MjsBody,
-    name: str,
-    kind: mujoco.mjtGeom,
-    p0: Sequence[float],
-    p1: Sequence[float],
-    radius: float,
-    rgba: Sequence[float],
-    density: float | None = None,
-) -> mujoco.MjsGeom:
-    """Add a capsule or cylinder from ``p0`` to ``p1`` (3,) in the body frame."""
-    geom = body.add_geom()
-    geom.name = name
-    geom.type = kind
-    geom.fromto = [*p0, *p1]
-    geom.size = [radius, 0.0, 0.0]
-    geom.rgba = list(rgba)
-    geom.group = 0
-    if density is not None:
-        geom.density = density
-    return geom
-
-
 class OpenDrawer(Task):
     """Pull a cabinet drawer open by its handle (see the module docstring)."""
 
@@ -181,51 +146,44 @@ class OpenDrawer(Task):
             workspace=Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35)),
             extra={"success_opening_m": SUCCESS_OPENING},
         )
-        self.table_top_z = 0.75
-        self.robot_base = np.array([0.0, 0.0, 0.75])
+        self.nominal_xy = NOMINAL_XY  # world (m), set by build from the robot base
         self.root_id = -1
         self.drawer_id = -1
-        self.joint_id = -1
-        self.qpos_adr = -1
-        self.dof_adr = -1
+        self.joint = JointRef(-1, -1, -1)
         self.handle_site = -1
         self.yaw = 0.0
 
     # ------------------------------------------------------------------ model
 
     def build(self, scene: PandaScene) -> None:
-        self.table_top_z = scene.table_top_z
-        self.robot_base = np.asarray(scene.robot_base, dtype=float).copy()
+        base = scene.robot_base
+        self.nominal_xy = (base[0] + NOMINAL_XY[0], base[1] + NOMINAL_XY[1])
         d, w, h, t = CABINET_DEPTH / 2, CABINET_WIDTH / 2, CABINET_HEIGHT, PANEL
 
-        root = scene.spec.worldbody.add_body()
-        root.name = "cabinet"
-        root.pos = [self.robot_base[0] + NOMINAL_XY[0], self.robot_base[1] + NOMINAL_XY[1], self.table_top_z]
+        root = add_root(scene, "cabinet", self.nominal_xy)
         # Carcass: plinth, top, sides, back, the closed lower compartment's front and the
         # shelf under the drawer bay; the bay is open at the front (x = -d).
-        _box(root, "cabinet_plinth", (-d, -w, 0.0), (d, w, PLINTH), _WOOD)
-        _box(root, "cabinet_top", (-d, -w, h - t), (d, w, h), _WOOD)
-        _box(root, "cabinet_left", (-d, w - t, PLINTH), (d, w, h - t), _WOOD)
-        _box(root, "cabinet_right", (-d, -w, PLINTH), (d, -w + t, h - t), _WOOD)
-        _box(root, "cabinet_back", (d - t, -w + t, PLINTH), (d, w - t, h - t), _WOOD)
-        _box(root, "cabinet_lower_front", (-d, -w + t, PLINTH), (-d + t, w - t, SHELF[0]), _WOOD)
-        _box(root, "cabinet_shelf", (-d, -w + t, SHELF[0]), (d - t, w - t, SHELF[1]), _WOOD)
+        add_box_between(root, "cabinet_plinth", (-d, -w, 0.0), (d, w, PLINTH), _WOOD)
+        add_box_between(root, "cabinet_top", (-d, -w, h - t), (d, w, h), _WOOD)
+        add_box_between(root, "cabinet_left", (-d, w - t, PLINTH), (d, w, h - t), _WOOD)
+        add_box_between(root, "cabinet_right", (-d, -w, PLINTH), (d, -w + t, h - t), _WOOD)
+        add_box_between(root, "cabinet_back", (d - t, -w + t, PLINTH), (d, w - t, h - t), _WOOD)
+        add_box_between(root, "cabinet_lower_front", (-d, -w + t, PLINTH), (-d + t, w - t, SHELF[0]), _WOOD)
+        add_box_between(root, "cabinet_shelf", (-d, -w + t, SHELF[0]), (d - t, w - t, SHELF[1]), _WOOD)
 
         drawer = root.add_body()
         drawer.name = "drawer"
-        slide = drawer.add_joint()
-        slide.name = "drawer_slide"
-        slide.type = mujoco.mjtJoint.mjJNT_SLIDE
-        slide.axis = [-1.0, 0.0, 0.0]  # out of the front: positive opening
-        slide.range = [0.0, DRAWER_TRAVEL]
-        slide.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        slide.damping = [DRAWER_DAMPING, 0.0, 0.0]
-        slide.frictionloss = DRAWER_FRICTIONLOSS
-        # Stiffer than MuJoCo's default soft friction (0.02 s), which lets a joint creep at
-        # about 1 cm/s per N of sub-threshold load; 4 ms = two physics steps.
-        slide.solref_friction = [0.004, 1.0]
-        slide.solimp_friction = [0.99, 0.999, 0.001, 0.5, 2.0]
-        slide.armature = DRAWER_ARMATURE
+        add_joint(
+            drawer,
+            "drawer_slide",
+            mujoco.mjtJoint.mjJNT_SLIDE,
+            (-1.0, 0.0, 0.0),  # out of the front: positive opening
+            (0.0, DRAWER_TRAVEL),
+            damping=DRAWER_DAMPING,
+            frictionloss=DRAWER_FRICTIONLOSS,
+            armature=DRAWER_ARMATURE,
+            stiff_friction=True,  # light bumps below the 1.5 N leave the drawer where it is
+        )
 
         c, wall = CLEARANCE, 0.01
         inner_w = w - t - c  # tray's outer half width
@@ -234,13 +192,13 @@ class OpenDrawer(Task):
         # Overlay front: covers the bay, its back face FRONT_GAP in front of the carcass.
         front_back = -d - FRONT_GAP
         front_face = front_back - FRONT_THICKNESS
-        _box(
+        add_box_between(
             drawer,
             "drawer_front",
             (front_face, -w + 0.004, FRONT_Z[0]),
             (front_back, w - 0.004, FRONT_Z[1]),
             _DRAWER,
-            WOOD_DENSITY,
+            density=WOOD_DENSITY,
         )
         tray = (
             ("drawer_bottom", (-d, -inner_w, tray_lo_z), (tray_back, inner_w, tray_lo_z + wall)),
@@ -253,14 +211,14 @@ class OpenDrawer(Task):
             ),
         )
         for name, lo, hi in tray:
-            _box(drawer, name, lo, hi, _DRAWER, WOOD_DENSITY)
+            add_box_between(drawer, name, lo, hi, _DRAWER, density=WOOD_DENSITY)
 
         bar_x = front_face - HANDLE_STANDOFF
         cyl, cap = mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE
         for side, y in (("left", STANDOFF_Y), ("right", -STANDOFF_Y)):
             start, end = (front_face, y, HANDLE_HEIGHT), (bar_x, y, HANDLE_HEIGHT)
-            _segment(drawer, f"drawer_standoff_{side}", cyl, start, end, 0.006, _METAL, 2000.0)
-        bar = _segment(
+            add_segment(drawer, f"drawer_standoff_{side}", cyl, start, end, 0.006, _METAL, density=2000.0)
+        bar = add_segment(
             drawer,
             "drawer_handle_bar",
             cap,
@@ -268,45 +226,29 @@ class OpenDrawer(Task):
             (bar_x, HANDLE_HALF_LENGTH, HANDLE_HEIGHT),
             HANDLE_RADIUS,
             _METAL,
-            2000.0,
+            density=2000.0,
         )
         bar.friction = [1.0, 0.01, 0.001]
-        site = drawer.add_site()
-        site.name = "drawer_handle"
-        site.pos = [bar_x, 0.0, HANDLE_HEIGHT]
-        site.size = [0.005, 0.0, 0.0]
-        site.group = 5  # sites are never drawn
+        add_site(drawer, "drawer_handle", (bar_x, 0.0, HANDLE_HEIGHT))
 
         # The slide joint guides the drawer; carcass contacts could only add jitter.
-        exclude = scene.spec.add_exclude()
-        exclude.bodyname1 = "cabinet"
-        exclude.bodyname2 = "drawer"
+        exclude_contacts(scene, "cabinet", "drawer")
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.root_id = model.body("cabinet").id
         self.drawer_id = model.body("drawer").id
-        self.joint_id = model.joint("drawer_slide").id
-        self.qpos_adr = int(model.jnt_qposadr[self.joint_id])
-        self.dof_adr = int(model.jnt_dofadr[self.joint_id])
+        self.joint = JointRef.lookup(model, "drawer_slide")
         self.handle_site = model.site("drawer_handle").id
 
     # ------------------------------------------------------------------ episode
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        dx, dy = rng.uniform(-XY_RANGE, XY_RANGE, size=2)
-        self.yaw = float(rng.uniform(-YAW_RANGE, YAW_RANGE))
-        model.body_pos[self.root_id] = [
-            self.robot_base[0] + NOMINAL_XY[0] + dx,
-            self.robot_base[1] + NOMINAL_XY[1] + dy,
-            self.table_top_z,
-        ]
-        model.body_quat[self.root_id] = yaw_quat(self.yaw)
-        data.qpos[self.qpos_adr] = 0.0  # closed
-        data.qvel[self.dof_adr] = 0.0
+        self.yaw = randomize_root_pose(model, self.root_id, self.nominal_xy, XY_RANGE, YAW_RANGE, rng)
+        self.joint.set(data, 0.0)  # closed
 
     def opening(self, data: mujoco.MjData) -> float:
         """How far the drawer is pulled out (m), 0 = closed."""
-        return float(data.qpos[self.qpos_adr])
+        return self.joint.value(data)
 
     def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         return self.opening(data) > SUCCESS_OPENING
@@ -325,14 +267,14 @@ class OpenDrawer(Task):
             approach = rot[:, 2]
             # The handle's position at the target opening, on the drawer's straight track.
             pulled = handle + pull * (PULL_TARGET - self.opening(data))
-            return [
-                Waypoint(handle - approach * PREGRASP_DISTANCE, rot, APPROACH_OPEN, tolerance=0.01),
-                Waypoint(handle, rot, APPROACH_OPEN, max_speed=0.015, tolerance=0.004),
-                Waypoint(handle, rot, 0.0, max_speed=0.01, tolerance=0.006, hold=5),  # close
-                Waypoint(pulled, rot, 0.0, max_speed=0.02, tolerance=0.008),
-                Waypoint(pulled, rot, APPROACH_OPEN, max_speed=0.01, tolerance=0.01, hold=3),  # release
-                Waypoint(pulled - approach * RETREAT, rot, APPROACH_OPEN, tolerance=0.01),
-            ]
+            return pinch_and_pull(
+                pregrasp=handle - approach * PREGRASP_DISTANCE,
+                grasp=handle,
+                pulled=pulled,
+                retreat=pulled - approach * RETREAT,
+                rot=rot,
+                open_fraction=APPROACH_OPEN,
+                pull_speed=PULL_SPEED,
+            )
 
-        pos, rot = handles.tcp_pose(data)
-        return WaypointExpert(plan, pos, rot, handles.finger_opening(data) / FINGER_MAX)
+        return WaypointExpert.from_robot(plan, data, handles)

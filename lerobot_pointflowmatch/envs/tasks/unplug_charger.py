@@ -39,20 +39,29 @@ pose and displacement), release, lift.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
-from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
 from lerobot_pointflowmatch.envs.tasks.base import (
     Task,
     TaskInfo,
     Waypoint,
     WaypointExpert,
     Workspace,
+    pinch_and_pull,
     topdown_rotation,
-    yaw_quat,
+)
+from lerobot_pointflowmatch.envs.tasks.building import (
+    JointRef,
+    add_box,
+    add_joint,
+    add_root,
+    add_segment,
+    add_site,
+    exclude_contacts,
+    randomize_root_pose,
 )
 
 # --- object layout (root frame, metres)
@@ -87,39 +96,13 @@ SUCCESS_DISPLACEMENT = 0.05  # m
 PULL_TARGET = 0.085  # m, what the expert pulls to (margin over the threshold)
 PREGRASP_HEIGHT = 0.10  # m above the grasp point
 LIFT = 0.08  # m, up after releasing
+PULL_SPEED = 0.015  # m per control tick while pulling
 
 _WALL = (0.85, 0.83, 0.78, 1.0)
 _PLATE = (0.97, 0.97, 0.95, 1.0)
 _HOLE = (0.1, 0.1, 0.1, 1.0)
 _CHARGER = (0.15, 0.16, 0.18, 1.0)
 _PIN = (0.8, 0.7, 0.3, 1.0)
-
-
-def _box(
-    body: mujoco.MjsBody,
-    name: str,
-    center: Sequence[float],
-    half: Sequence[float],
-    rgba: Sequence[float],
-    *,
-    density: float | None = None,
-    visual: bool = False,
-) -> mujoco.MjsGeom:
-    """Add a box (centre and half sizes (3,) in the body frame); ``visual``: no collision, no mass."""
-    geom = body.add_geom()
-    geom.name = name
-    geom.type = mujoco.mjtGeom.mjGEOM_BOX
-    geom.pos = list(center)
-    geom.size = list(half)
-    geom.rgba = list(rgba)
-    geom.group = 0
-    if density is not None:
-        geom.density = density
-    if visual:
-        geom.contype = 0
-        geom.conaffinity = 0
-        geom.density = 0.0
-    return geom
 
 
 class UnplugCharger(Task):
@@ -133,27 +116,22 @@ class UnplugCharger(Task):
             workspace=Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35)),
             extra={"success_displacement_m": SUCCESS_DISPLACEMENT},
         )
-        self.table_top_z = 0.75
-        self.robot_base = np.array([0.0, 0.0, 0.75])
+        self.nominal_xy = NOMINAL_XY  # world (m), set by build from the robot base
         self.root_id = -1
         self.charger_id = -1
-        self.joint_id = -1
-        self.qpos_adr = -1
-        self.dof_adr = -1
+        self.joint = JointRef(-1, -1, -1)
         self.grasp_site = -1
         self.yaw = 0.0
 
     # ------------------------------------------------------------------ model
 
     def build(self, scene: PandaScene) -> None:
-        self.table_top_z = scene.table_top_z
-        self.robot_base = np.asarray(scene.robot_base, dtype=float).copy()
+        base = scene.robot_base
+        self.nominal_xy = (base[0] + NOMINAL_XY[0], base[1] + NOMINAL_XY[1])
         t, h = WALL_THICKNESS / 2, SOCKET_HEIGHT
 
-        root = scene.spec.worldbody.add_body()
-        root.name = "socket_wall"
-        root.pos = [self.robot_base[0] + NOMINAL_XY[0], self.robot_base[1] + NOMINAL_XY[1], self.table_top_z]
-        _box(
+        root = add_root(scene, "socket_wall", self.nominal_xy)
+        add_box(
             root,
             "socket_wall_block",
             (0.0, 0.0, WALL_HEIGHT / 2),
@@ -161,10 +139,10 @@ class UnplugCharger(Task):
             _WALL,
         )
         plate_x = -t - FACEPLATE_HALF[0]
-        _box(root, "socket_faceplate", (plate_x, 0.0, h), FACEPLATE_HALF, _PLATE)
+        add_box(root, "socket_faceplate", (plate_x, 0.0, h), FACEPLATE_HALF, _PLATE)
         face = plate_x - FACEPLATE_HALF[0]  # the faceplate's front face
         for side, y in (("left", PIN_Y), ("right", -PIN_Y)):
-            _box(
+            add_box(
                 root,
                 f"socket_hole_{side}",
                 (face - 0.0005, y, h),
@@ -176,75 +154,57 @@ class UnplugCharger(Task):
         charger = root.add_body()
         charger.name = "charger"
         charger.pos = [face - CHARGER_GAP - CHARGER_HALF[0], 0.0, h]
-        slide = charger.add_joint()
-        slide.name = "charger_slide"
-        slide.type = mujoco.mjtJoint.mjJNT_SLIDE
-        slide.axis = [-1.0, 0.0, 0.0]  # out of the socket: positive displacement
-        slide.range = [0.0, PLUG_TRAVEL]
-        slide.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        slide.damping = [PLUG_DAMPING, 0.0, 0.0]
-        slide.frictionloss = PLUG_FRICTIONLOSS
-        # Stiffer than MuJoCo's default soft friction (0.02 s), which lets a joint creep at
-        # about 1 cm/s per N of sub-threshold load; 4 ms = two physics steps.
-        slide.solref_friction = [0.004, 1.0]
-        slide.solimp_friction = [0.99, 0.999, 0.001, 0.5, 2.0]
-        slide.armature = PLUG_ARMATURE
+        add_joint(
+            charger,
+            "charger_slide",
+            mujoco.mjtJoint.mjJNT_SLIDE,
+            (-1.0, 0.0, 0.0),  # out of the socket: positive displacement
+            (0.0, PLUG_TRAVEL),
+            damping=PLUG_DAMPING,
+            frictionloss=PLUG_FRICTIONLOSS,
+            armature=PLUG_ARMATURE,
+            stiff_friction=True,  # the socket's grip holds the plug until a real pull
+        )
 
-        body = _box(charger, "charger_body", (0.0, 0.0, 0.0), CHARGER_HALF, _CHARGER, density=CHARGER_DENSITY)
+        body = add_box(charger, "charger_body", (0, 0, 0), CHARGER_HALF, _CHARGER, density=CHARGER_DENSITY)
         body.friction = [1.0, 0.01, 0.001]
         back = CHARGER_HALF[0]
         for side, y in (("left", PIN_Y), ("right", -PIN_Y)):
             # The pins reach into the faceplate at rest: visual only, or they would collide with it.
             pin_center = (back + (CHARGER_GAP + PIN_LENGTH) / 2, y, 0.0)
             pin_half = ((CHARGER_GAP + PIN_LENGTH) / 2, 0.001, 0.004)
-            _box(charger, f"charger_pin_{side}", pin_center, pin_half, _PIN, visual=True)
-        cable = charger.add_geom()
-        cable.name = "charger_cable"
-        cable.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-        cable.fromto = [-CHARGER_HALF[0], 0.0, -0.012, -CHARGER_HALF[0] - 0.015, 0.0, -0.012]
-        cable.size = [0.005, 0.0, 0.0]
-        cable.rgba = list(_CHARGER)
-        cable.group = 0
-        cable.contype = 0
-        cable.conaffinity = 0
-        cable.density = 0.0
-
-        site = charger.add_site()
-        site.name = "charger_grasp"
-        site.pos = [-GRASP_OFFSET, 0.0, 0.0]
-        site.size = [0.005, 0.0, 0.0]
-        site.group = 5  # sites are never drawn
+            add_box(charger, f"charger_pin_{side}", pin_center, pin_half, _PIN, visual=True)
+        cable_z = -0.012  # the cable stub leaves the charger's front below its centre
+        add_segment(
+            charger,
+            "charger_cable",
+            mujoco.mjtGeom.mjGEOM_CYLINDER,
+            (-CHARGER_HALF[0], 0.0, cable_z),
+            (-CHARGER_HALF[0] - 0.015, 0.0, cable_z),
+            0.005,
+            _CHARGER,
+            visual=True,
+        )
+        add_site(charger, "charger_grasp", (-GRASP_OFFSET, 0.0, 0.0))
 
         # The slide joint guides the charger; wall contacts could only add jitter.
-        exclude = scene.spec.add_exclude()
-        exclude.bodyname1 = "socket_wall"
-        exclude.bodyname2 = "charger"
+        exclude_contacts(scene, "socket_wall", "charger")
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.root_id = model.body("socket_wall").id
         self.charger_id = model.body("charger").id
-        self.joint_id = model.joint("charger_slide").id
-        self.qpos_adr = int(model.jnt_qposadr[self.joint_id])
-        self.dof_adr = int(model.jnt_dofadr[self.joint_id])
+        self.joint = JointRef.lookup(model, "charger_slide")
         self.grasp_site = model.site("charger_grasp").id
 
     # ------------------------------------------------------------------ episode
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        dx, dy = rng.uniform(-XY_RANGE, XY_RANGE, size=2)
-        self.yaw = float(rng.uniform(-YAW_RANGE, YAW_RANGE))
-        model.body_pos[self.root_id] = [
-            self.robot_base[0] + NOMINAL_XY[0] + dx,
-            self.robot_base[1] + NOMINAL_XY[1] + dy,
-            self.table_top_z,
-        ]
-        model.body_quat[self.root_id] = yaw_quat(self.yaw)
-        data.qpos[self.qpos_adr] = 0.0  # plugged in
-        data.qvel[self.dof_adr] = 0.0
+        self.yaw = randomize_root_pose(model, self.root_id, self.nominal_xy, XY_RANGE, YAW_RANGE, rng)
+        self.joint.set(data, 0.0)  # plugged in
 
     def displacement(self, data: mujoco.MjData) -> float:
         """How far the charger is pulled out of the socket (m), 0 = plugged in."""
-        return float(data.qpos[self.qpos_adr])
+        return self.joint.value(data)
 
     def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         return self.displacement(data) > SUCCESS_DISPLACEMENT
@@ -265,14 +225,14 @@ class UnplugCharger(Task):
             # the closing direction (TCP y) along the socket's lateral axis, across the charger.
             rot = topdown_rotation(math.atan2(-outward[1], -outward[0]))
             pulled = grasp + outward * (PULL_TARGET - self.displacement(data))
-            return [
-                Waypoint(grasp + up * PREGRASP_HEIGHT, rot, 1.0, tolerance=0.01),
-                Waypoint(grasp, rot, 1.0, max_speed=0.015, tolerance=0.004),
-                Waypoint(grasp, rot, 0.0, max_speed=0.01, tolerance=0.006, hold=5),  # close
-                Waypoint(pulled, rot, 0.0, max_speed=0.015, tolerance=0.008),
-                Waypoint(pulled, rot, 1.0, max_speed=0.01, tolerance=0.01, hold=3),  # release
-                Waypoint(pulled + up * LIFT, rot, 1.0, tolerance=0.01),
-            ]
+            return pinch_and_pull(
+                pregrasp=grasp + up * PREGRASP_HEIGHT,
+                grasp=grasp,
+                pulled=pulled,
+                retreat=pulled + up * LIFT,
+                rot=rot,
+                open_fraction=1.0,
+                pull_speed=PULL_SPEED,
+            )
 
-        pos, rot = handles.tcp_pose(data)
-        return WaypointExpert(plan, pos, rot, handles.finger_opening(data) / FINGER_MAX)
+        return WaypointExpert.from_robot(plan, data, handles)

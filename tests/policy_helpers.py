@@ -1,4 +1,4 @@
-"""Shared helpers: tiny configs and in-memory batches built from the synthetic task.
+"""Helpers of the policy tests: tiny configs and in-memory batches built from the synthetic task.
 
 The batches are built the way LeRobot's data loader builds them (history and chunk
 indices clamped to the episode, which repeats the first/last frame), without writing a
@@ -8,7 +8,6 @@ dataset, so the model tests stay fast.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
@@ -106,8 +105,3 @@ def build(config: PointFlowMatchConfig, samples: dict[str, torch.Tensor]):
     policy = PointFlowMatchPolicy(config)
     pre, post = make_processors(config, stats_of(samples))
     return policy, pre, post
-
-
-@pytest.fixture
-def tiny():
-    return tiny_config()

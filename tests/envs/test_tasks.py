@@ -1,0 +1,340 @@
+"""What every task must satisfy, checked over all registered tasks.
+
+Each task is one articulated object (a root body fixed to the world, one moving part on a
+single limited joint) with a success rule on that joint and a scripted expert. The
+per-task modules (``test_task_<name>.py``) check only what is particular to one task;
+they reuse :func:`robot_contacts`, :func:`expert_rollout` and :func:`expert_contacts` from here.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pytest
+
+from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE
+from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
+from lerobot_pointflowmatch.envs.sim import TaskSim
+from lerobot_pointflowmatch.envs.tasks import (
+    TASKS,
+    close_door,
+    make_task,
+    open_box,
+    open_drawer,
+    unplug_charger,
+)
+from lerobot_pointflowmatch.envs.tasks.base import Task, WaypointExpert
+
+CAMERAS = ("left_shoulder", "right_shoulder", "overhead")
+
+
+@dataclass(frozen=True)
+class Case:
+    """What the generic checks need to know about one task.
+
+    Joint quantities are in the joint's units: m for a slide, rad for a hinge.
+    """
+
+    name: str
+    cls: type[Task]
+    instruction: str
+    joint_type: mujoco.mjtJoint
+    travel: float  # upper joint limit; the lower one is 0
+    start: tuple[float, float]  # range the joint is reset into
+    threshold: float  # success threshold on the joint
+    success_above: bool  # success when the joint exceeds the threshold (else: falls below it)
+    still: float  # how far the joint may move while the robot holds still for 4 s
+    point: Callable[[TaskSim], np.ndarray]  # (3,) world point the expert works at
+    reach: tuple[float, float, float]  # x low, x high, |y| high of that point (m, world)
+
+
+def _site(name: str) -> Callable[[TaskSim], np.ndarray]:
+    return lambda sim: sim.data.site_xpos[sim.model.site(name).id].copy()
+
+
+def _root(sim: TaskSim) -> np.ndarray:
+    return sim.data.xpos[sim.task.root_id].copy()
+
+
+# One row per task, fields in the order of :class:`Case`.
+CASES = (
+    Case(
+        "open_drawer",
+        open_drawer.OpenDrawer,
+        "open the drawer",
+        mujoco.mjtJoint.mjJNT_SLIDE,
+        open_drawer.DRAWER_TRAVEL,
+        (0.0, 0.0),
+        open_drawer.SUCCESS_OPENING,
+        True,
+        1e-3,
+        _site("drawer_handle"),
+        (0.45, 0.65, 0.15),
+    ),
+    Case(
+        "unplug_charger",
+        unplug_charger.UnplugCharger,
+        "unplug the charger from the wall",
+        mujoco.mjtJoint.mjJNT_SLIDE,
+        unplug_charger.PLUG_TRAVEL,
+        (0.0, 0.0),
+        unplug_charger.SUCCESS_DISPLACEMENT,
+        True,
+        1e-3,
+        _site("charger_grasp"),
+        (0.5, 0.65, 0.1),
+    ),
+    Case(
+        "close_door",
+        close_door.CloseDoor,
+        "close the door",
+        mujoco.mjtJoint.mjJNT_HINGE,
+        close_door.MAX_ANGLE,
+        close_door.OPEN_RANGE,
+        close_door.SUCCESS_ANGLE,
+        False,
+        math.radians(0.5),
+        _root,
+        (0.4, 0.7, 0.2),
+    ),
+    Case(
+        "open_box",
+        open_box.OpenBox,
+        "open the box",
+        mujoco.mjtJoint.mjJNT_HINGE,
+        open_box.MAX_ANGLE,
+        (0.0, 0.0),
+        open_box.SUCCESS_ANGLE,
+        True,
+        math.radians(0.5),
+        _root,
+        (0.4, 0.7, 0.2),
+    ),
+)
+
+
+def test_every_registered_task_is_covered():
+    assert sorted(TASKS) == sorted(case.name for case in CASES)
+
+
+@pytest.fixture(scope="module", params=CASES, ids=lambda case: case.name)
+def case_sim(request: pytest.FixtureRequest) -> tuple[Case, TaskSim]:
+    """One simulator per task, shared by the module's tests (building one takes ~0.1 s)."""
+    return request.param, TaskSim(request.param.name)
+
+
+# ---------------------------------------------------------------------- helpers
+
+
+def robot_contacts(sim: TaskSim) -> set[tuple[str, str]]:
+    """(robot geom, other geom) names of the contacts between the robot and anything else."""
+    model, data = sim.model, sim.data
+    pairs = set()
+    for c in data.contact[: data.ncon]:
+        robot1, robot2 = (model.geom_contype[g] == ROBOT_CONTYPE for g in (c.geom1, c.geom2))
+        if robot1 != robot2:
+            robot, other = (c.geom1, c.geom2) if robot1 else (c.geom2, c.geom1)
+            pairs.add((model.geom(robot).name, model.geom(other).name))
+    return pairs
+
+
+def expert_rollout(sim: TaskSim, seed: int) -> tuple[WaypointExpert, Iterator[np.ndarray]]:
+    """Reset to ``seed`` and make the expert; the iterator then runs it until its script
+    ends (or the episode limit), yielding each (10,) action after the simulator stepped."""
+    sim.reset(seed)
+    expert = sim.task.make_expert(sim.model, sim.data, sim.handles)
+
+    def run() -> Iterator[np.ndarray]:
+        for _ in range(sim.task.info.max_episode_steps):
+            action = expert.act(sim.handles.tcp_pose(sim.data)[0])
+            sim.step(action)
+            yield action
+            if expert.done:
+                return
+
+    return expert, run()
+
+
+def expert_contacts(sim: TaskSim, seed: int) -> set[tuple[str, str]]:
+    """Every (robot geom, other geom) contact seen at the control ticks of an expert rollout."""
+    _, actions = expert_rollout(sim, seed)
+    touched = set()
+    for _ in actions:
+        touched |= robot_contacts(sim)
+    return touched
+
+
+def _object_corners(sim: TaskSim) -> np.ndarray:
+    """(n, 3) world corners of the bounding boxes of every geom of the task's object."""
+    model, data = sim.model, sim.data
+    signs = np.array(list(itertools.product((-1, 1), repeat=3)), dtype=float)
+    corners = []
+    for g in range(model.ngeom):
+        if model.body_rootid[model.geom_bodyid[g]] != sim.task.root_id:
+            continue
+        center, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        corners.append(data.geom_xpos[g] + (center + signs * half) @ data.geom_xmat[g].reshape(3, 3).T)
+    return np.concatenate(corners)
+
+
+def _joint(sim: TaskSim) -> float:
+    return sim.task.joint.value(sim.data)
+
+
+# ---------------------------------------------------------------------- model
+
+
+def test_registered_and_described(case_sim: tuple[Case, TaskSim]):
+    case, _ = case_sim
+    assert TASKS[case.name].endswith(f":{case.cls.__name__}")
+    task = make_task(case.name)
+    assert isinstance(task, case.cls)
+    assert task.info.name == case.name
+    assert task.info.instruction == case.instruction
+    assert 100 <= task.info.max_episode_steps <= 300
+    assert (np.array(task.info.workspace.low) < np.array(task.info.workspace.high)).all()
+
+
+def test_object_is_fixed_and_its_part_on_a_damped_limited_joint(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    m, task = sim.model, sim.task
+    root, joint = task.root_id, task.joint
+    assert m.body_parentid[root] == 0 and m.body_jntnum[root] == 0  # fixed to the world
+    assert m.body_parentid[m.jnt_bodyid[joint.id]] == root  # the moving part hangs off the root
+    assert m.jnt_type[joint.id] == case.joint_type and m.jnt_limited[joint.id]
+    np.testing.assert_allclose(m.jnt_range[joint.id], [0.0, case.travel])
+    assert 0.0 <= case.start[0] <= case.start[1] <= case.travel
+    assert 0.0 < case.threshold < case.travel
+    assert m.dof_damping[joint.dof_adr] > 0 and m.dof_frictionloss[joint.dof_adr] > 0
+    for g in range(m.ngeom):  # primitives the cameras see (depth clouds need group 0 geoms)
+        if m.body_rootid[m.geom_bodyid[g]] == root:
+            assert m.geom_group[g] == 0 and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH
+
+
+def test_joint_holds_below_its_friction_and_yields_above(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    m, d, joint = sim.model, sim.data, sim.task.joint
+    toward_success = 1.0 if case.success_above else -1.0
+    moved = []
+    for factor in (0.5, 2.0):  # a generalized force below / above the joint's dry friction
+        sim.reset(0)
+        start = _joint(sim)
+        d.qfrc_applied[joint.dof_adr] = toward_success * factor * m.dof_frictionloss[joint.dof_adr]
+        mujoco.mj_step(m, d, 250)  # 0.5 s
+        d.qfrc_applied[:] = 0.0
+        moved.append(abs(_joint(sim) - start))
+    assert moved[0] < 0.002 and moved[1] > 0.05
+
+
+# ---------------------------------------------------------------------- reset and success
+
+
+def test_not_successful_after_reset(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    for seed in (0, 1, 2, 5, 11):
+        sim.reset(seed)
+        assert case.start[0] <= _joint(sim) <= case.start[1]
+        assert not sim.is_success()
+        assert not robot_contacts(sim), seed
+        assert np.all(sim.data.qvel == 0.0)
+
+
+def test_success_threshold_reads_the_joint(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    sim.reset(0)
+    past = 1e-3 if case.success_above else -1e-3
+    sim.data.qpos[sim.task.joint.qpos_adr] = case.threshold - past
+    assert not sim.is_success()
+    sim.data.qpos[sim.task.joint.qpos_adr] = case.threshold + past
+    assert sim.is_success()
+
+
+def test_reset_is_seeded(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    root = sim.task.root_id
+
+    def snapshot(seed: int) -> tuple[np.ndarray, ...]:
+        sim.reset(seed)
+        model, data = sim.model, sim.data
+        return data.qpos.copy(), model.body_pos[root].copy(), model.body_quat[root].copy(), case.point(sim)
+
+    a, b, other = snapshot(7), snapshot(7), snapshot(8)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(a[1:], other[1:], strict=True):  # position, orientation, the expert's point
+        assert not np.allclose(x, y)
+
+
+def test_object_in_workspace_on_the_table_and_in_reach(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    low, high = np.array(sim.task.info.workspace.low), np.array(sim.task.info.workspace.high)
+    for seed in range(10):
+        sim.reset(seed)
+        x, y, _ = case.point(sim)
+        assert case.reach[0] < x < case.reach[1] and abs(y) < case.reach[2], seed
+        for q in (_joint(sim), 0.0, case.travel):  # as reset, and at both joint limits
+            sim.data.qpos[sim.task.joint.qpos_adr] = q
+            mujoco.mj_forward(sim.model, sim.data)
+            corners = _object_corners(sim)
+            assert (corners >= low - 1e-9).all() and (corners <= high + 1e-9).all(), (seed, q)
+            assert corners[:, 2].min() >= sim.scene.table_top_z - 1e-6, (seed, q)  # stands on the table
+
+
+def test_expert_point_seen_by_cameras(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    m, d = sim.model, sim.data
+    height, width = 240, 320
+    for seed in range(5):
+        sim.reset(seed)
+        point = case.point(sim)
+        for name in CAMERAS:
+            cam = m.camera(name).id
+            K, T = camera_intrinsics(m, cam, height, width), camera_extrinsics(d, cam)
+            p = T[:3, :3].T @ (point - T[:3, 3])  # camera frame
+            assert p[2] > 0, name
+            u, v = (K @ (p / p[2]))[:2]
+            assert 0 <= u < width and 0 <= v < height, (name, u, v)
+
+
+def test_holding_still_does_not_succeed(case_sim: tuple[Case, TaskSim]):
+    case, sim = case_sim
+    for seed in (0, 4):
+        sim.reset(seed)
+        start = _joint(sim)
+        hold = sim.agent_pos()  # the robot's current pose and gripper state as the action
+        for _ in range(40):
+            sim.step(hold)
+            assert not sim.is_success()
+        assert abs(_joint(sim) - start) < case.still, seed
+
+
+# ---------------------------------------------------------------------- expert
+
+
+@pytest.mark.parametrize("seed", [0, 17, 42])
+def test_expert_succeeds(case_sim: tuple[Case, TaskSim], seed: int):
+    case, sim = case_sim
+    success, ticks = sim.run_expert(seed)
+    assert success, f"{case.name} seed {seed}: joint at {_joint(sim):.4f}"
+    assert ticks < sim.task.info.max_episode_steps
+    assert (_joint(sim) > case.threshold) if case.success_above else (_joint(sim) < case.threshold)
+
+
+def test_expert_actions_are_smooth_and_the_task_stays_solved(case_sim: tuple[Case, TaskSim]):
+    _, sim = case_sim
+    expert, actions = expert_rollout(sim, 3)
+    previous = sim.agent_pos()[:3]
+    for action in actions:
+        assert np.linalg.norm(action[:3] - previous) <= 0.03 + 1e-6  # bounded speed per tick
+        assert 0.0 <= action[9] <= 1.0
+        previous = action[:3]
+    assert expert.done  # the whole script, release and retreat included, fits the episode
+    for _ in range(20):  # hold the final pose 2 s: friction keeps the part where it was left
+        sim.step(action)
+    assert sim.is_success()
+    assert not robot_contacts(sim)  # the expert let go and backed off
