@@ -67,3 +67,21 @@ def test_record_train_and_lerobot_eval(tmp_path):
     successes = result["per_task"][0]["metrics"]["successes"]
     assert len(successes) == 2 and all(isinstance(s, bool) for s in successes)
     assert overall["video_paths"] and all(Path(p).exists() for p in overall["video_paths"])
+
+
+def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):
+    from lerobot_pointflowmatch.data.record import record_dataset
+
+    data = tmp_path / "data"
+    record_dataset(data, TASK, 1, env_kwargs={"num_points": N_POINTS, "cameras": ("front",)}, progress=False)
+    out = tmp_path / "train"
+    run(
+        [console("lerobot-train"), "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
+         f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
+         "--steps=2", "--batch_size=2", "--save_freq=2", "--num_workers=0", "--wandb.enable=false",
+         "--env.type=panda_pointcloud", f"--env.task={TASK}", f"--env.num_points={N_POINTS}",
+         "--env.cameras=[front]", "--env.episode_length=3", "--eval_freq=2", "--eval.n_episodes=1",
+         "--eval.batch_size=1", f"--output_dir={out}"],
+        tmp_path,
+    )  # fmt: skip
+    assert list((out / "eval").rglob("eval_episode_0.mp4")), "no periodic evaluation ran"

@@ -67,3 +67,19 @@ def test_rollout_frames_pair_each_observation_with_the_action_taken(tmp_path):
         assert success and all(f["action"].shape == (10,) for f in frames)
     finally:
         env.close()
+
+
+def test_record_with_images_and_colour(tmp_path):
+    root = tmp_path / "with_images"
+    env = {"cameras": ("front",), "num_points": 16, "use_color": True, "image_cameras": ("front", "wrist")}
+    record.record_dataset(root, "close_door", 1, env_kwargs=env, progress=False)
+    features = json.loads((root / "meta" / "info.json").read_text())["features"]
+    assert features["observation.pointcloud"]["shape"] == [16, 6]
+    for camera in ("front", "wrist"):
+        assert features[f"observation.images.{camera}"]["shape"] == [128, 128, 3]
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    frame = LeRobotDataset("local/pfm_close_door", root=root)[0]
+    assert frame["observation.images.wrist"].shape == (3, 128, 128)  # LeRobot's channel-first
+    assert frame["observation.images.front"].float().std() > 0.01  # a real image, not a blank
