@@ -1,17 +1,16 @@
 #!/usr/bin/env bash
-# Train with LeRobot's own trainer. The policy type is found by plugin discovery.
+# Train with LeRobot's own trainer; the policy type is found by plugin discovery.
 set -euo pipefail
-DATA=data/pfm_synthetic_reach
 
-# The CPU preset is the config's defaults: nothing to set but the data and the budget.
-# num_workers=0 is fastest on 2 cores (see the README).
-lerobot-train --policy.type=pointflowmatch \
-    --dataset.repo_id=local/pfm_synthetic_reach --dataset.root="$DATA" \
+# The CPU preset is the config's defaults. On 2 cores: one data worker, one torch thread.
+OMP_NUM_THREADS=1 lerobot-train --policy.type=pointflowmatch \
+    --dataset.repo_id=local/pfm_close_door --dataset.root=data/close_door \
     --policy.device=cpu --policy.push_to_hub=false \
-    --steps=1000 --batch_size=32 --num_workers=0 --save_freq=500 \
-    --output_dir=outputs/train/pfm_synthetic_cpu
+    --steps=1000 --batch_size=32 --num_workers=1 --save_freq=500 \
+    --output_dir=outputs/train/close_door
 
-# The same from the preset file; anything stays overridable:
-#   lerobot-train --config_path=configs/cpu.json --dataset.repo_id=... --dataset.root=... --steps=500
+# With periodic evaluation in the simulator:
+#   ... --env.type=panda_pointcloud --env.task=close_door --env.num_points=256 \
+#       --eval_freq=500 --eval.n_episodes=10 --eval.batch_size=1
 # The paper's sizes (for a GPU):
 #   lerobot-train --config_path=configs/paper.json --dataset.repo_id=... --policy.device=cuda
