@@ -5,8 +5,15 @@ BIN    := $(VENV)/bin
 
 .PHONY: setup demo test test-fast bench lint clean
 
+# Headless MuJoCo rendering needs Mesa's EGL (Debian packages); installed when missing.
+EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+
 # Re-install when the package metadata changes.
 $(VENV)/.installed: pyproject.toml
+	@ldconfig -p | grep -q libEGL_mesa || { \
+		echo "installing Mesa EGL for headless rendering: $(EGL_PACKAGES)"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(EGL_PACKAGES) \
+		|| { echo "could not install $(EGL_PACKAGES); install them (or set MUJOCO_GL=osmesa)"; exit 1; }; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install -e ".[test]"
