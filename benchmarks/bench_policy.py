@@ -28,10 +28,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def preset(name: str) -> dict:
     """The policy section of ``configs/<name>.json`` as config kwargs."""
-    section = json.loads((REPO / "configs" / f"{name}.json").read_text())["policy"]
-    section = {k: tuple(v) if isinstance(v, list) else v for k, v in section.items() if k != "type"}
-    batch = json.loads((REPO / "configs" / f"{name}.json").read_text())["batch_size"]
-    return section | {"device": "cpu", "push_to_hub": False}, batch
+    run = json.loads((REPO / "configs" / f"{name}.json").read_text())
+    section = {k: tuple(v) if isinstance(v, list) else v for k, v in run["policy"].items() if k != "type"}
+    return section | {"device": "cpu", "push_to_hub": False}, run["batch_size"]
 
 
 def median_seconds(fn, repeats: int) -> float:

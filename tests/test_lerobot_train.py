@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,18 +12,11 @@ import torch
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
+from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 N_POINTS = 64
-
-
-def lerobot_train() -> str:
-    """The lerobot-train of this interpreter's environment (it may not be on PATH)."""
-    beside = Path(sys.executable).with_name("lerobot-train")
-    exe = str(beside) if beside.exists() else shutil.which("lerobot-train")
-    assert exe, "lerobot-train not found: is lerobot installed in this environment?"
-    return exe
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +28,9 @@ def dataset_root(tmp_path_factory) -> Path:
 
 def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    result = subprocess.run([lerobot_train(), *args], cwd=cwd, env=env, capture_output=True, text=True)
+    result = subprocess.run(
+        [console_script("lerobot-train"), *args], cwd=cwd, env=env, capture_output=True, text=True
+    )
     assert result.returncode == 0, f"lerobot-train failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
     return result
 

@@ -11,11 +11,8 @@ import argparse
 import time
 from pathlib import Path
 
+from lerobot_pointflowmatch.data.record import folder_size_mb
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
-
-
-def dir_size_mb(path: Path) -> float:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,15 +33,16 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     if args.num_episodes < 1 or args.points < 1:
         raise SystemExit("--num-episodes and --points must be >= 1")
-    if args.root.exists() and not args.overwrite:
-        raise SystemExit(f"{args.root} already exists; pass --overwrite to replace it.")
     start = time.perf_counter()
-    dataset = write_synthetic_dataset(
-        args.root, args.repo_id, args.num_episodes, args.points, args.seed, overwrite=args.overwrite
-    )
+    try:
+        dataset = write_synthetic_dataset(
+            args.root, args.repo_id, args.num_episodes, args.points, args.seed, overwrite=args.overwrite
+        )
+    except FileExistsError as error:  # the writer refuses before touching anything
+        raise SystemExit(str(error)) from None
     print(
         f"wrote {dataset.meta.total_episodes} episodes, {dataset.meta.total_frames} frames, "
-        f"{dir_size_mb(args.root):.1f} MB to {args.root} in {time.perf_counter() - start:.1f} s"
+        f"{folder_size_mb(args.root):.1f} MB to {args.root} in {time.perf_counter() - start:.1f} s"
     )
 
 

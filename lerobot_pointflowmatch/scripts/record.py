@@ -34,8 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
-    if args.root.exists() and not args.overwrite:
-        raise SystemExit(f"{args.root} already exists; pass --overwrite to replace it (nothing was touched).")
     import datasets
 
     from lerobot_pointflowmatch.data.record import record_dataset
@@ -51,9 +49,18 @@ def main(argv: list[str] | None = None) -> None:
         "image_cameras": tuple(args.images),
         "image_size": tuple(args.image_size),
     }
-    summary = record_dataset(
-        args.root, args.task, args.num_episodes, args.repo_id, args.seed, env_kwargs, overwrite=args.overwrite
-    )
+    try:
+        summary = record_dataset(
+            args.root,
+            args.task,
+            args.num_episodes,
+            args.repo_id,
+            args.seed,
+            env_kwargs,
+            overwrite=args.overwrite,
+        )
+    except FileExistsError as error:  # the recorder refuses before touching anything
+        raise SystemExit(str(error)) from None
     print(summary)
 
 

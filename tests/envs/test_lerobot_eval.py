@@ -5,23 +5,16 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from lerobot_pointflowmatch.scripts.quickstart import console_script
+
 pytestmark = pytest.mark.slow
 TASK = "close_door"
 N_POINTS = 64
-
-
-def console(name: str) -> str:
-    beside = Path(sys.executable).with_name(name)
-    exe = str(beside) if beside.exists() else shutil.which(name)
-    assert exe, f"{name} not found in this environment"
-    return exe
 
 
 def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
@@ -34,7 +27,7 @@ def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 def test_record_train_and_lerobot_eval(tmp_path):
     data = tmp_path / "data"
     recorded = run(
-        [console("pfm-record"), "--task", TASK, "--num-episodes", "2", "--root", str(data),
+        [console_script("pfm-record"), "--task", TASK, "--num-episodes", "2", "--root", str(data),
          "--points", str(N_POINTS), "--cameras", "front", "left_shoulder"],
         tmp_path,
     )  # fmt: skip
@@ -45,7 +38,8 @@ def test_record_train_and_lerobot_eval(tmp_path):
 
     train = tmp_path / "train"
     run(
-        [console("lerobot-train"), "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
+        [console_script("lerobot-train"),
+         "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
          "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", "--wandb.enable=false",
          f"--output_dir={train}"],
@@ -55,7 +49,7 @@ def test_record_train_and_lerobot_eval(tmp_path):
 
     out = tmp_path / "eval"
     run(
-        [console("lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=panda_pointcloud",
+        [console_script("lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=panda_pointcloud",
          f"--env.task={TASK}", f"--env.num_points={N_POINTS}", "--env.cameras=[front,left_shoulder]",
          "--env.episode_length=15", "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu",
          f"--output_dir={out}"],
@@ -76,7 +70,8 @@ def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):
     record_dataset(data, TASK, 1, env_kwargs={"num_points": N_POINTS, "cameras": ("front",)}, progress=False)
     out = tmp_path / "train"
     run(
-        [console("lerobot-train"), "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
+        [console_script("lerobot-train"),
+         "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
          "--steps=2", "--batch_size=2", "--save_freq=2", "--num_workers=0", "--wandb.enable=false",
          "--env.type=panda_pointcloud", f"--env.task={TASK}", f"--env.num_points={N_POINTS}",
