@@ -47,3 +47,35 @@ def test_presets_name_only_real_fields(name):
     fields = {f.name for f in dataclasses.fields(PointFlowMatchConfig)}
     unknown = set(policy_kwargs(name)) - fields
     assert not unknown, f"configs/{name}.json has unknown policy fields {unknown}"
+
+
+TASK_CONFIGS = sorted((CONFIGS / "tasks").glob("*.json"))
+
+
+def test_every_task_has_a_config_per_preset():
+    from lerobot_pointflowmatch.envs.tasks import TASKS
+
+    names = {p.stem for p in TASK_CONFIGS}
+    assert names == {f"{task}_{preset}" for task in TASKS for preset in ("cpu", "paper")}
+
+
+@pytest.mark.parametrize("path", TASK_CONFIGS, ids=lambda p: p.stem)
+def test_task_configs_load_in_lerobot_train_and_follow_their_preset(path):
+    """What `lerobot-train --config_path=configs/tasks/<task>_<preset>.json` parses, and that the
+    generated file has not drifted from the preset (regenerate with configs/make_task_configs.py)."""
+    import draccus
+    from lerobot.configs.train import TrainPipelineConfig
+
+    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and env types)
+
+    task, preset = path.stem.rsplit("_", 1)
+    config = draccus.parse(TrainPipelineConfig, str(path), args=[])
+    config.validate()
+    assert isinstance(config.policy, PointFlowMatchConfig)
+    assert config.env.type == "panda_pointcloud" and config.env.task == task
+    assert config.dataset.repo_id == f"local/pfm_{task}" and config.dataset.root == f"data/{task}"
+    expected = json.loads((CONFIGS / f"{preset}.json").read_text())["policy"]
+    written = json.loads(path.read_text())["policy"]
+    differing = {k for k in expected if written.get(k) != expected[k]}
+    assert differing <= {"frame_stride"}, f"{path.name} drifted from {preset}.json in {differing}"
+    assert written["device"] == ("cpu" if preset == "cpu" else "cuda")

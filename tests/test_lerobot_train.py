@@ -35,11 +35,13 @@ def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return result
 
 
-def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path):
+@pytest.mark.parametrize("objective", ["cfm", "cfm_so3", "ddim"])
+def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, objective):
     out = tmp_path / "run"
     run_train(
         [
             "--policy.type=pointflowmatch",
+            f"--policy.objective={objective}",
             "--dataset.repo_id=local/pfm_synthetic_reach",
             f"--dataset.root={dataset_root}",
             "--policy.device=cpu",
@@ -61,7 +63,7 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path):
     assert {"config.json", "model.safetensors", "train_config.json"} <= files
     assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= files
     config = json.loads((model_dir / "config.json").read_text())
-    assert config["type"] == "pointflowmatch" and config["horizon"] == 8
+    assert config["type"] == "pointflowmatch" and config["horizon"] == 8 and config["objective"] == objective
 
     from lerobot.policies.factory import make_pre_post_processors
 
@@ -70,6 +72,15 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path):
     policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
     assert int(policy.ema_num_updates) == 20
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
+    if objective == "cfm_so3":
+        # lerobot-train built the normalizer with identity statistics on rot6d, and saved them.
+        from lerobot.processor import NormalizerProcessorStep
+
+        normalizer = next(step for step in pre.steps if isinstance(step, NormalizerProcessorStep))
+        action_stats = {k: torch.as_tensor(v) for k, v in normalizer.stats["action"].items()}
+        assert (
+            action_stats["min"][3:9].tolist() == [-1.0] * 6 and action_stats["max"][3:9].tolist() == [1.0] * 6
+        )
     obs = {"observation.state": torch.zeros(10), "observation.pointcloud": torch.rand(N_POINTS, 3) * 0.3}
     actions = []
     for _ in range(2):

@@ -8,9 +8,20 @@ an objective is one module that subclasses :class:`FlowObjective` and one entry 
 
 from __future__ import annotations
 
-from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
+from lerobot_pointflowmatch.flows.base import EE_LAYOUT, FlowObjective, OutputLayout, VelocityNet
 from lerobot_pointflowmatch.flows.cfm import EuclideanCFM
+from lerobot_pointflowmatch.flows.cfm_so3 import SO3CFM
+from lerobot_pointflowmatch.flows.ddim import DDIM
 
-OBJECTIVES: dict[str, type[FlowObjective]] = {"cfm": EuclideanCFM}
+OBJECTIVES: dict[str, type[FlowObjective]] = {"cfm": EuclideanCFM, "cfm_so3": SO3CFM, "ddim": DDIM}
 
-__all__ = ["OBJECTIVES", "EuclideanCFM", "FlowObjective", "VelocityNet"]
+__all__ = [
+    "DDIM",
+    "EE_LAYOUT",
+    "OBJECTIVES",
+    "EuclideanCFM",
+    "FlowObjective",
+    "OutputLayout",
+    "SO3CFM",
+    "VelocityNet",
+]

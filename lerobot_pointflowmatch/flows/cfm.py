@@ -17,11 +17,16 @@ Two parametrizations of the same flow (``prediction``):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 from torch import Tensor
 
 from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
 from lerobot_pointflowmatch.flows.schedules import integration_times
+
+if TYPE_CHECKING:
+    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 
 PREDICTIONS = ("velocity", "sample")
 
@@ -49,6 +54,15 @@ class EuclideanCFM(FlowObjective):
         self.schedule_decay = schedule_decay
         self.prediction = prediction
         integration_times(1, schedule, schedule_decay)  # fail now on an unknown schedule
+
+    @classmethod
+    def from_config(cls, config: PointFlowMatchConfig) -> EuclideanCFM:
+        return cls(
+            time_scale=config.time_scale,
+            schedule=config.integration_schedule,
+            schedule_decay=config.schedule_decay,
+            prediction=config.prediction_type,
+        )
 
     def velocity(self, net: VelocityNet, z_t: Tensor, t: Tensor, cond: Tensor) -> Tensor:
         """(B, H, D) velocity at ``z_t`` (B, H, D) and times ``t`` (B,) in [0, 1)."""

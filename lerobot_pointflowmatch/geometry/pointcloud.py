@@ -71,71 +71,143 @@ def depth_to_points(
     return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
 
 
+def finite_points(points: Tensor) -> Tensor:
+    """(B, N) True where a point's xyz are all finite.
+
+    Tests the sum of the coordinates (finite values cannot add up to inf at coordinate
+    scales): one pass instead of a reduction over a dimension of size 3, which torch does
+    slowly on the CPU.
+    """
+    return torch.isfinite(points[..., 0] + points[..., 1] + points[..., 2])
+
+
 def crop(points: Tensor, valid: Tensor, low: Tensor, high: Tensor) -> Tensor:
     """Keep the points inside the axis-aligned box ``low <= xyz <= high``.
 
     Args:
         points: (B, N, C). valid: (B, N). low, high: (3,).
     Returns:
-        The new (B, N) validity mask.
+        The new (B, N) validity mask (NaN coordinates are never inside).
     """
-    low, high = low.to(points), high.to(points)
-    xyz = points[..., :3]
-    return valid & ((xyz >= low) & (xyz <= high)).all(dim=-1)
+    low, high = low.tolist(), high.tolist()
+    inside = valid.clone()
+    for axis in range(3):  # per axis: avoids a (B, N, 3) intermediate and a slow size-3 reduction
+        coordinate = points[..., axis]
+        inside &= (coordinate >= low[axis]) & (coordinate <= high[axis])
+    return inside
 
 
-def voxel_downsample(points: Tensor, valid: Tensor, voxel_size: float) -> tuple[Tensor, Tensor]:
+def voxel_downsample(
+    points: Tensor, valid: Tensor, voxel_size: float, origin: Tensor | None = None
+) -> tuple[Tensor, Tensor]:
     """One point per occupied voxel: the centroid (of every channel) of its points.
 
-    Voxels are cells of a grid aligned with the origin (``floor(xyz / voxel_size)``).
+    Voxels are the cells ``floor((xyz - origin) / voxel_size)`` of a grid fixed in the world
+    (``origin`` defaults to 0), so the grid does not shift with the cloud's extent and the same
+    scene gives the same voxels at training and at evaluation. (open3d's ``voxel_down_sample``
+    puts the origin at each cloud's minimum bound minus half a voxel; pass that origin to get
+    its result.)
 
     Args:
-        points: (B, N, C). valid: (B, N). voxel_size: metres, > 0.
+        points: (B, N, C). valid: (B, N). voxel_size: metres, > 0. origin: (3,) or None.
     Returns:
         points (B, M, C) and valid (B, M), M the largest voxel count of the batch; each
         cloud's voxels come first, in the order of their grid keys.
     """
     if voxel_size <= 0:
         raise ValueError(f"voxel_size must be > 0, got {voxel_size}.")
-    b, n, c = points.shape
-    cells = torch.floor(points[..., :3] / voxel_size).to(torch.int64)
-    if valid.any():
-        lo = cells[valid].min(dim=0).values
-        span = cells[valid].max(dim=0).values - lo + 1
+    b, _, c = points.shape
+    device = points.device
+    # Only valid points enter the sort: after a crop they are usually a small fraction.
+    cloud, index = torch.nonzero(valid, as_tuple=True)
+    kept = points[cloud, index]  # (P, C)
+    xyz = kept[:, :3] if origin is None else kept[:, :3] - origin.to(kept)
+    cells = torch.floor(xyz / voxel_size)
+    if len(kept):
+        lo = cells.amin(dim=0)
+        span = (cells.amax(dim=0) - lo + 1).to(torch.int64).tolist()
+        cells = cells - lo
     else:
-        lo = torch.zeros(3, dtype=torch.int64, device=points.device)
-        span = torch.ones(3, dtype=torch.int64, device=points.device)
-    cells = (cells - lo).clamp(min=0)
-    # One int64 key per (cloud, voxel); the cloud index is the most significant part, so
-    # sorted keys group each cloud's voxels together. Invalid points get a key past the end.
+        span = [1, 1, 1]
     volume = span[0] * span[1] * span[2]
-    key = (torch.arange(b, device=points.device)[:, None] * span[0] + cells[..., 0]) * span[1] + cells[..., 1]
-    key = key * span[2] + cells[..., 2]
-    key = torch.where(valid, key, torch.full_like(key, b * volume))
-    unique, inverse = torch.unique(key.reshape(-1), return_inverse=True)
-    sums = torch.zeros(len(unique), c, dtype=points.dtype, device=points.device)
-    sums.index_add_(0, inverse, points.reshape(-1, c))
-    counts = torch.zeros(len(unique), dtype=points.dtype, device=points.device)
-    counts.index_add_(0, inverse, torch.ones(b * n, dtype=points.dtype, device=points.device))
-    keep = unique < b * volume
-    centroids, unique = (sums / counts[:, None])[keep], unique[keep]
-    cloud = unique // volume
-    per_cloud = torch.bincount(cloud, minlength=b)
-    m = int(per_cloud.max()) if len(cloud) else 0
+    if b * volume >= 2**62:
+        raise ValueError(
+            f"the cloud spans {span} voxels of {voxel_size} m: too far apart for a voxel grid; "
+            "crop it to the workspace first."
+        )
+    # One integer key per (cloud, voxel); the cloud index is the most significant part, so
+    # sorted keys group each cloud's voxels together. int32 keys when they fit: sorting them
+    # is about twice as fast as int64.
+    dtype = torch.int32 if b * volume < 2**31 else torch.int64
+    cells = cells.to(dtype)
+    key = (cloud.to(dtype) * span[0] + cells[:, 0]) * span[1] + cells[:, 1]
+    key = key * span[2] + cells[:, 2]
+    unique, inverse, counts = torch.unique(key, return_inverse=True, return_counts=True)
+    sums = torch.zeros(len(unique), c, dtype=points.dtype, device=device).index_add_(0, inverse, kept)
+    centroids = sums / counts[:, None].to(points.dtype)
+    voxel_cloud = (unique // volume).to(torch.int64)
+    per_cloud = torch.bincount(voxel_cloud, minlength=b)
+    m = int(per_cloud.max()) if len(voxel_cloud) else 0
     start = torch.cumsum(per_cloud, 0) - per_cloud
-    slot = torch.arange(len(cloud), device=points.device) - start[cloud]
-    out = torch.zeros(b, max(m, 1), c, dtype=points.dtype, device=points.device)
-    out_valid = torch.zeros(b, max(m, 1), dtype=torch.bool, device=points.device)
-    out[cloud, slot] = centroids
-    out_valid[cloud, slot] = True
+    slot = torch.arange(len(voxel_cloud), device=device) - start[voxel_cloud]
+    out = torch.zeros(b, max(m, 1), c, dtype=points.dtype, device=device)
+    out_valid = torch.zeros(b, max(m, 1), dtype=torch.bool, device=device)
+    out[voxel_cloud, slot] = centroids
+    out_valid[voxel_cloud, slot] = True
     return out, out_valid
 
 
-def check_not_empty(valid: Tensor, step: str) -> None:
-    """Raise :class:`EmptyPointCloudError` naming ``step`` if a cloud has no valid point."""
+def statistical_outlier_mask(
+    points: Tensor, valid: Tensor, num_neighbors: int, std_ratio: float, chunk_size: int | None = None
+) -> Tensor:
+    """Drop points far from their neighbours, as open3d's ``remove_statistical_outlier``.
+
+    For each valid point, d = the mean distance to its ``num_neighbors`` nearest valid points
+    (the point itself included, as open3d counts it). A point is kept when
+    ``d < mean(d) + std_ratio * std(d)``, mean and (sample) standard deviation over its cloud.
+
+    Exact k-nearest neighbours by brute force, in chunks of queries: O(N^2) per cloud, so run
+    it after voxel downsampling (a few thousand points).
+
+    Args:
+        points: (B, N, C), xyz first. valid: (B, N).
+        num_neighbors: k >= 1. std_ratio: > 0.
+        chunk_size: query points per chunk (bounds memory at B * chunk * N floats).
+    Returns:
+        The new (B, N) validity mask.
+    """
+    if num_neighbors < 1 or std_ratio <= 0:
+        raise ValueError(f"need num_neighbors >= 1 and std_ratio > 0, got {num_neighbors} and {std_ratio}.")
+    b, n, _ = points.shape
+    xyz = points[..., :3]
+    k = min(num_neighbors, n)
+    if chunk_size is None:
+        chunk_size = max(1, int(2**25 // max(1, b * n)))  # about 128 MB of float32 distances
+    far = torch.finfo(xyz.dtype).max
+    mean_dist = torch.empty(b, n, dtype=xyz.dtype, device=xyz.device)
+    for lo in range(0, n, chunk_size):
+        d2 = torch.cdist(xyz[:, lo : lo + chunk_size], xyz).square_()  # (B, chunk, N)
+        d2.masked_fill_(~valid[:, None, :], far)
+        nearest = torch.topk(d2, k, dim=-1, largest=False).values  # (B, chunk, k)
+        found = nearest < far
+        dist = torch.where(found, nearest.clamp(min=0).sqrt(), torch.zeros_like(nearest))
+        mean_dist[:, lo : lo + chunk_size] = dist.sum(-1) / found.sum(-1).clamp(min=1)
+    count = valid.sum(-1, keepdim=True).to(xyz.dtype)
+    masked = torch.where(valid, mean_dist, torch.zeros_like(mean_dist))
+    cloud_mean = masked.sum(-1, keepdim=True) / count.clamp(min=1)
+    var = (torch.where(valid, mean_dist - cloud_mean, torch.zeros_like(mean_dist)) ** 2).sum(-1, keepdim=True)
+    std = (var / (count - 1).clamp(min=1)).sqrt()
+    return valid & (mean_dist < cloud_mean + std_ratio * std)
+
+
+def check_not_empty(valid: Tensor, step: str, offset: int = 0) -> None:
+    """Raise :class:`EmptyPointCloudError` naming ``step`` if a cloud has no valid point.
+
+    ``offset`` is added to the reported batch indices (for a chunk of a larger batch).
+    """
     counts = valid.sum(dim=-1)
     if bool((counts == 0).any()):
-        empty = torch.nonzero(counts == 0).flatten().tolist()
+        empty = (torch.nonzero(counts == 0).flatten() + offset).tolist()
         raise EmptyPointCloudError(
             f"the point cloud is empty after {step} (batch items {empty[:10]}): check the crop box, "
             f"the depth range and the camera poses."
@@ -174,7 +246,9 @@ def sample_points(
         order = _farthest_point_order(points[..., :3], valid, num_points)
         count = valid.sum(dim=-1).clamp(max=num_points)
     else:
-        keys = torch.rand(valid.shape, generator=generator, device=generator.device if generator else None)
+        keys = torch.rand(
+            valid.shape, generator=generator, device=generator.device if generator else points.device
+        )
         keys = keys.to(points.device).masked_fill(~valid, 2.0)  # invalid sorts last
         # The k smallest random keys are a uniform subset of the valid points; topk is much
         # cheaper than a full argsort of every point.

@@ -67,10 +67,12 @@ class ConditionalResidualBlock1d(nn.Module):
 
 class ConditionalUnet1d(nn.Module):
     """Velocity / noise network: maps a noisy action sequence, a time and a condition to
-    a sequence of the same shape.
+    a sequence of the same length.
 
     Args:
         action_dim: D, channels of the action sequence.
+        out_dim: channels of the output (default D); e.g. 7 for the SO(3) objective, whose
+            input is the 10-D layout and whose output has an angular velocity for rot6d.
         cond_dim: size of the global condition (encoded observation history).
         down_dims: channel widths per level; the sequence is halved between levels, so the
             horizon must be divisible by ``2 ** (len(down_dims) - 1)``.
@@ -84,6 +86,7 @@ class ConditionalUnet1d(nn.Module):
         action_dim: int,
         cond_dim: int,
         down_dims: Sequence[int],
+        out_dim: int | None = None,
         kernel_size: int = 5,
         n_groups: int = 8,
         time_embed_dim: int = 256,
@@ -130,7 +133,7 @@ class ConditionalUnet1d(nn.Module):
             )
         self.final = nn.Sequential(
             Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
-            nn.Conv1d(down_dims[0], action_dim, 1),
+            nn.Conv1d(down_dims[0], out_dim or action_dim, 1),
         )
 
     def forward(self, x: Tensor, time: Tensor, cond: Tensor) -> Tensor:
@@ -139,7 +142,7 @@ class ConditionalUnet1d(nn.Module):
             time: (B,) time value, already scaled by the objective.
             cond: (B, cond_dim) global condition.
         Returns:
-            (B, H, D).
+            (B, H, out_dim).
         """
         film = torch.cat([self.time_encoder(time), cond], dim=-1)
         h = rearrange(x, "b h d -> b d h")

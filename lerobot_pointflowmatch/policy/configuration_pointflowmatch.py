@@ -6,16 +6,18 @@ import logging
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_pointflowmatch.flows import OBJECTIVES
+from lerobot_pointflowmatch.flows import OBJECTIVES, FlowObjective
 from lerobot_pointflowmatch.flows.cfm import PREDICTIONS
+from lerobot_pointflowmatch.flows.ddim import BETA_SCHEDULES, DDIM_PREDICTIONS, TIMESTEP_SPACINGS
 from lerobot_pointflowmatch.flows.schedules import SCHEDULES
 from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import NORMS
+from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
 
 OBS_POINTCLOUD = "observation.pointcloud"
 
@@ -44,6 +46,14 @@ class PointFlowMatchConfig(PreTrainedConfig):
         pointcloud_key: the observation key the policy reads the cloud from.
         use_color: expect (N, 6) clouds, xyz then rgb.
 
+    Point-cloud processing (``cloud``, a :class:`PointCloudProcessingConfig`; all off by
+    default): the pre-processor steps that turn depth images or raw clouds into the policy's
+    fixed-size cloud: depth to points (``cloud.cameras``), workspace crop
+    (``cloud.crop_low/high``), voxel downsampling (``cloud.voxel_size``), statistical outlier
+    removal (``cloud.outlier_neighbors``), sampling to ``cloud.num_points`` (random in
+    training, ``cloud.eval_sampling`` at inference). Saved with the policy, so evaluation
+    repeats exactly what training did.
+
     Normalization (see README, "Normalization"):
         normalization_mapping: LeRobot's per-feature-type modes. The point cloud is a STATE
             feature for LeRobot, so it is min-max normalized with its own dataset statistics
@@ -63,17 +73,35 @@ class PointFlowMatchConfig(PreTrainedConfig):
         time_embed_dim: sinusoidal time embedding size (paper: 256).
 
     Objective and inference:
-        objective: "cfm" (Euclidean conditional flow matching).
-        prediction_type: "sample" (the CPU preset: the network outputs the clean action chunk,
-            from which the velocity follows; the same flow, learned much faster by a small
-            network, see ``flows/cfm.py``) or "velocity" (the paper's: it outputs the velocity).
-        num_inference_steps: k Euler steps at inference; change it at eval time freely.
+        objective: "cfm" (Euclidean conditional flow matching, the paper's default), "cfm_so3"
+            (xyz and gripper as "cfm", the orientation flowing along SO(3) geodesics from an
+            IGSO(3) start; the network outputs 7 values per step, see ``flows/cfm_so3.py``) or
+            "ddim" (the paper's diffusion baseline, see ``flows/ddim.py``).
+        prediction_type: for "cfm", and for the xyz and gripper parts of "cfm_so3" (whose
+            rotation output is always the body angular velocity): "sample" (the CPU preset:
+            the network outputs the clean action chunk, from which the velocity follows; the
+            same flow, learned much faster by a small network, see ``flows/cfm.py``) or
+            "velocity" (the paper's: it outputs the velocity). Ignored by "ddim".
+        num_inference_steps: k Euler steps (DDIM steps for "ddim", at most
+            ``ddim_train_steps``) at inference; change it at eval time freely.
         integration_schedule: "uniform" or "exponential" (steps shrink as exp(-decay i / k),
             the reference implementation's choice).
         schedule_decay: the exponential schedule's rate.
-        time_scale: the network sees ``t * time_scale`` (paper: 20).
+        time_scale: the network sees ``t * time_scale`` (paper: 20); flow objectives only.
         loss_weight_xyz, loss_weight_rot6d, loss_weight_gripper: per-component weights of the
-            squared velocity error (paper: 10, 10, 1).
+            squared error (paper: 10, 10, 1); ``loss_weight_rot6d`` weights the rotation part,
+            which is the so(3) angular velocity for "cfm_so3".
+        so3_noise_scale: eps of the IGSO(3) start rotations of "cfm_so3". The default 2.0 is
+            close to uniform on SO(3) (the reference code starts from uniform rotations);
+            small values centre the noise at the identity, a poor start when the demos'
+            orientations are far from it (a gripper pointing down is a half-turn away).
+        ddim_train_steps: diffusion steps T of "ddim" (paper: 100).
+        ddim_beta_schedule: "squaredcos_cap_v2" (paper), "linear" or "scaled_linear".
+        ddim_prediction_type: "epsilon" (paper), "sample" or "v_prediction".
+        ddim_clip_sample: clip the clean-sample estimate to [-1, 1] while sampling (paper: True).
+        ddim_timestep_spacing: "trailing" (k = 1 evaluates the network at pure noise and
+            returns its clean-sample estimate), or diffusers' "leading" / "linspace", which
+            start k = 1 at timestep 0.
         mask_loss_for_padding: ignore action steps past the episode end. Off by default:
             LeRobot pads by repeating the last frame, which teaches the policy to stop.
         gripper_range: the gripper action is clipped to this range after unnormalization.
@@ -93,6 +121,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
 
     pointcloud_key: str = OBS_POINTCLOUD
     use_color: bool = False
+    cloud: PointCloudProcessingConfig = field(default_factory=PointCloudProcessingConfig)
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -117,6 +146,12 @@ class PointFlowMatchConfig(PreTrainedConfig):
     integration_schedule: str = "uniform"
     schedule_decay: float = 4.0
     time_scale: float = 20.0
+    so3_noise_scale: float = 2.0
+    ddim_train_steps: int = 100
+    ddim_beta_schedule: str = "squaredcos_cap_v2"
+    ddim_prediction_type: str = "epsilon"
+    ddim_clip_sample: bool = True
+    ddim_timestep_spacing: str = "trailing"
     loss_weight_xyz: float = 10.0
     loss_weight_rot6d: float = 10.0
     loss_weight_gripper: float = 1.0
@@ -162,6 +197,22 @@ class PointFlowMatchConfig(PreTrainedConfig):
             )
         if self.num_inference_steps < 1:
             problems.append(f"num_inference_steps={self.num_inference_steps} must be >= 1.")
+        if not self.so3_noise_scale > 0:
+            problems.append(f"so3_noise_scale={self.so3_noise_scale} must be > 0 (the IGSO(3) scale eps).")
+        if self.ddim_train_steps < 1:
+            problems.append(f"ddim_train_steps={self.ddim_train_steps} must be >= 1.")
+        elif self.objective == "ddim" and self.num_inference_steps > self.ddim_train_steps:
+            problems.append(
+                f"num_inference_steps={self.num_inference_steps} exceeds ddim_train_steps="
+                f"{self.ddim_train_steps}: DDIM can take at most one step per training timestep."
+            )
+        for name, allowed in (
+            ("ddim_beta_schedule", BETA_SCHEDULES),
+            ("ddim_prediction_type", DDIM_PREDICTIONS),
+            ("ddim_timestep_spacing", TIMESTEP_SPACINGS),
+        ):
+            if getattr(self, name) not in allowed:
+                problems.append(f"{name}={getattr(self, name)!r} is unknown; choose one of {allowed}.")
         if self.pointnet_norm not in NORMS:
             problems.append(f"pointnet_norm={self.pointnet_norm!r} is unknown; choose one of {NORMS}.")
         bad_widths = [w for w in self.down_dims if w % self.n_groups]
@@ -173,6 +224,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
             problems.append(f"gripper_range={tuple(self.gripper_range)} must be (low, high) with low < high.")
         if self.ema_half_life_steps <= 0:
             problems.append(f"ema_half_life_steps={self.ema_half_life_steps} must be > 0.")
+        problems.extend(self.cloud.problems())
         if problems:
             raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))
 
@@ -180,6 +232,11 @@ class PointFlowMatchConfig(PreTrainedConfig):
     def point_dim(self) -> int:
         """Channels per point: 3 (xyz) or 6 (xyz + rgb)."""
         return 6 if self.use_color else 3
+
+    @property
+    def objective_class(self) -> type[FlowObjective]:
+        """The class of ``objective`` (its ``from_config`` builds it)."""
+        return OBJECTIVES[self.objective]
 
     @property
     def observation_delta_indices(self) -> list[int]:
@@ -220,6 +277,11 @@ class PointFlowMatchConfig(PreTrainedConfig):
                 f"(shape {None if state is None else tuple(state.shape)})."
             )
         cloud = inputs.get(self.pointcloud_key)
+        if cloud is None and self.cloud.cameras:
+            # Built from depth by the pre-processor (a dataset of depth images).
+            cloud = PolicyFeature(FeatureType.STATE, (self.cloud.num_points, self.point_dim))
+            inputs = {**inputs, self.pointcloud_key: cloud}
+            self.input_features = inputs
         if cloud is None:
             raise ValueError(
                 f"PointFlowMatch needs a point cloud '{self.pointcloud_key}' of shape (N, {self.point_dim}) "
@@ -236,6 +298,11 @@ class PointFlowMatchConfig(PreTrainedConfig):
                 f"PointFlowMatch predicts a 10-D end-effector '{ACTION}' (xyz, rot6d, gripper); got "
                 f"{None if action is None else tuple(action.shape)}."
             )
+        if self.cloud.num_points is not None and cloud.shape[0] != self.cloud.num_points:
+            # The pre-processor samples every cloud to cloud.num_points: that is the policy's input.
+            sampled = PolicyFeature(cloud.type, (self.cloud.num_points, cloud.shape[1]))
+            inputs = {**inputs, self.pointcloud_key: sampled}
+            self.input_features = inputs
         unused = [k for k in inputs if k not in (OBS_STATE, self.pointcloud_key)]
         if unused:
             logging.info("PointFlowMatch ignores the inputs %s.", unused)

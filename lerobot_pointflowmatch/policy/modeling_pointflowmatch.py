@@ -12,13 +12,14 @@ from collections import deque
 
 import safetensors.torch
 import torch
+from huggingface_hub import ModelCard, ModelCardData
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
 from lerobot_pointflowmatch.flows import OBJECTIVES, FlowObjective
-from lerobot_pointflowmatch.geometry.rotations import EE_DIM, GRIPPER, ROT6D, XYZ
+from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
@@ -26,15 +27,10 @@ from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 
 def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
-    """The training objective named by ``config.objective``."""
-    if config.objective == "cfm":
-        return OBJECTIVES["cfm"](
-            time_scale=config.time_scale,
-            schedule=config.integration_schedule,
-            schedule_decay=config.schedule_decay,
-            prediction=config.prediction_type,
-        )
-    raise ValueError(f"Unknown objective {config.objective!r}; choose one of {sorted(OBJECTIVES)}.")
+    """The training objective named by ``config.objective``, built from the config."""
+    if config.objective not in OBJECTIVES:
+        raise ValueError(f"Unknown objective {config.objective!r}; choose one of {sorted(OBJECTIVES)}.")
+    return OBJECTIVES[config.objective].from_config(config)
 
 
 class PointFlowMatchModel(nn.Module):
@@ -55,17 +51,19 @@ class PointFlowMatchModel(nn.Module):
         )
         state_dim = config.robot_state_feature.shape[0]
         self.cond_dim = config.n_obs_steps * (self.encoder.out_dim + state_dim)
+        self.objective = make_objective(config)
+        layout = self.objective.layout
         self.velocity_net = ConditionalUnet1d(
             action_dim=EE_DIM,
+            out_dim=layout.dim,  # 7 for cfm_so3 (angular velocity in place of rot6d)
             cond_dim=self.cond_dim,
             down_dims=config.down_dims,
             kernel_size=config.kernel_size,
             n_groups=config.n_groups,
             time_embed_dim=config.time_embed_dim,
         )
-        self.objective = make_objective(config)
-        weights = torch.empty(EE_DIM)
-        weights[XYZ], weights[ROT6D], weights[GRIPPER] = (
+        weights = torch.empty(layout.dim)
+        weights[layout.xyz], weights[layout.rotation], weights[layout.gripper] = (
             config.loss_weight_xyz,
             config.loss_weight_rot6d,
             config.loss_weight_gripper,
@@ -91,17 +89,19 @@ class PointFlowMatchModel(nn.Module):
             state: (B, T, S); cloud: (B, T, N, C); actions: (B, H, 10).
             pad: optional (B, H) bool, True where the action is padding (masked out).
         Returns:
-            The scalar loss and a dict of per-component losses for logging.
+            The scalar loss and a dict of per-component losses for logging (the rotation's
+            key is ``loss_<objective.layout.rotation_name>``).
         """
         per_element = self.objective.loss(self.velocity_net, actions, self.condition(state, cloud))
         if pad is not None:
             per_element = per_element * (~pad)[..., None]
-        components = per_element.mean(dim=(0, 1))  # (10,)
+        components = per_element.mean(dim=(0, 1))  # (layout.dim,)
         loss = (components * self.loss_weights).sum() / self.loss_weights.sum()
+        layout = self.objective.layout
         info = {
-            "loss_xyz": components[XYZ].mean().item(),
-            "loss_rot6d": components[ROT6D].mean().item(),
-            "loss_gripper": components[GRIPPER].mean().item(),
+            "loss_xyz": components[layout.xyz].mean().item(),
+            f"loss_{layout.rotation_name}": components[layout.rotation].mean().item(),
+            "loss_gripper": components[layout.gripper].mean().item(),
         }
         return loss, info
 
@@ -282,3 +282,82 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
             )
         model.to(map_location)
         return model
+
+    # ---------------------------------------------------------------------- hub
+    def generate_model_card(
+        self, dataset_repo_id: str, model_type: str, license: str | None, tags: list[str] | None
+    ) -> ModelCard:
+        """The README.md that ``push_model_to_hub`` (lerobot-train's push) uploads.
+
+        Replaces LeRobot's, whose template has no text for a plugin policy type and whose
+        ``card.validate()`` posts to https://huggingface.co even when ``HF_ENDPOINT`` names
+        another Hub; the Hub the card is pushed to validates its metadata with the commit.
+        """
+        config = self.config
+        card_data = ModelCardData(
+            license=license or "apache-2.0",
+            library_name="lerobot",
+            pipeline_tag="robotics",
+            tags=sorted(set(tags or []) | {"robotics", "lerobot", model_type, "point-cloud"}),
+            model_name=model_type,
+            datasets=[dataset_repo_id],
+        )
+        features = {**(config.input_features or {}), **(config.output_features or {})}
+        return ModelCard.from_template(
+            card_data,
+            template_str=MODEL_CARD_TEMPLATE,
+            repo_id=config.repo_id or "<user>/<name>",
+            dataset=dataset_repo_id,
+            features=", ".join(f"`{k}` {tuple(f.shape)}" for k, f in features.items()),
+            config=config,
+            chunking=f"{config.horizon}, {config.n_obs_steps}, {config.n_action_steps}",
+            widths=list(config.down_dims),
+            license=card_data.license,
+            parameters=f"{sum(p.numel() for p in self.model.parameters()) / 1e6:.2f} M",
+        )
+
+
+MODEL_CARD_TEMPLATE = """---
+{{ card_data }}
+---
+
+# PointFlowMatch policy `{{ repo_id }}`
+
+PointFlowMatch (Chisari et al., *Learning Robotic Manipulation Policies from Point Clouds
+with Conditional Flow Matching*, CoRL 2024), from the `lerobot_policy_pointflowmatch` plugin
+(not built into LeRobot). A PointNet encodes the last {{ config.n_obs_steps }} point clouds and
+end-effector states; a conditional 1D U-Net trained by flow matching
+(`{{ config.objective }}`) generates {{ config.horizon }} future 10-D end-effector targets
+(xyz, rot6d, gripper) in {{ config.num_inference_steps }} integration steps
+(`--policy.num_inference_steps` changes that at eval time).
+
+Trained with `lerobot-train --policy.type=pointflowmatch` on `{{ dataset }}`.
+
+| | |
+|---|---|
+| features | {{ features }} |
+| horizon, frames in, actions run | {{ chunking }} |
+| U-Net widths | {{ widths }} |
+| parameters | {{ parameters }} |
+
+## Use
+
+Install the plugin (`pip install -e .` in a clone of lerobot-pointflowmatch), then:
+
+```bash
+lerobot-eval --policy.path={{ repo_id }} --env.type=panda_pointcloud --env.task=<task> \\
+    --eval.n_episodes=10 --eval.batch_size=1 --policy.device=cpu
+```
+
+```python
+import lerobot_pointflowmatch  # registers the policy type and its processor steps
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot_pointflowmatch import PointFlowMatchPolicy
+
+policy = PointFlowMatchPolicy.from_pretrained("{{ repo_id }}").eval()
+pre, post = make_pre_post_processors(policy.config, pretrained_path="{{ repo_id }}")
+action = post(policy.select_action(pre(observation)))
+```
+
+License: {{ license }}.
+"""

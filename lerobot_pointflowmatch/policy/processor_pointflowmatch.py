@@ -24,7 +24,8 @@ from lerobot.processor.converters import policy_action_to_transition, transition
 from lerobot.utils.constants import POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
 
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
-from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep, PointCloudInputStep
+from lerobot_pointflowmatch.processor.config import pointcloud_steps
+from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep
 
 
 def widen_small_ranges(
@@ -66,9 +67,11 @@ def make_pointflowmatch_pre_post_processors(
 ]:
     """Build the pipelines.
 
-    Pre-processing: rename keys -> bring the cloud to (B, N, C) at the policy's key and
-    reject bad clouds -> add a batch dimension -> move to the device -> normalize state,
-    cloud and action (min-max with the dataset's statistics, small ranges widened).
+    Pre-processing: rename keys -> add a batch dimension -> move to the device -> the
+    point-cloud steps of ``config.cloud`` (depth to points, bring the cloud to (B, N, C) at
+    the policy's key and reject bad clouds, crop, voxel, outliers, sampling; on the policy's
+    device) -> normalize state, cloud and action (min-max with the dataset's statistics,
+    small ranges widened).
 
     Post-processing: unnormalize the action -> orthonormalize rot6d and clip the gripper ->
     move to the CPU.
@@ -80,11 +83,12 @@ def make_pointflowmatch_pre_post_processors(
             list(features),
             config.min_normalization_range,
         )
+        dataset_stats = config.objective_class.adjust_action_stats(dataset_stats)  # e.g. cfm_so3: raw rot6d
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
-        PointCloudInputStep(pointcloud_key=config.pointcloud_key, point_dim=config.point_dim),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
+        *pointcloud_steps(config.cloud, config.pointcloud_key, config.use_color),
         NormalizerProcessorStep(
             features=features, norm_map=config.normalization_mapping, stats=dataset_stats
         ),

@@ -6,7 +6,9 @@ import torch
 from torch import Tensor
 
 
-def check_pointcloud(cloud: Tensor, point_dim: int, key: str, ndim: tuple[int, ...] = (3, 4)) -> None:
+def check_pointcloud(
+    cloud: Tensor, point_dim: int, key: str, ndim: tuple[int, ...] = (3, 4), finite: bool = True
+) -> None:
     """Raise a ValueError naming the problem if ``cloud`` is not a usable point cloud.
 
     Args:
@@ -14,6 +16,7 @@ def check_pointcloud(cloud: Tensor, point_dim: int, key: str, ndim: tuple[int, .
         point_dim: expected C.
         key: the observation key, for the message.
         ndim: accepted numbers of dimensions, e.g. 3 for (B, N, C) and 4 for (B, T, N, C).
+        finite: also require every value to be finite.
     """
     if not isinstance(cloud, Tensor):
         raise TypeError(f"'{key}' must be a torch.Tensor, got {type(cloud).__name__}.")
@@ -31,10 +34,15 @@ def check_pointcloud(cloud: Tensor, point_dim: int, key: str, ndim: tuple[int, .
         raise ValueError(f"'{key}' is an empty point cloud (shape {tuple(cloud.shape)}).")
     if not cloud.is_floating_point():
         raise TypeError(f"'{key}' must be floating point, got {cloud.dtype}.")
-    finite = torch.isfinite(cloud)
-    if not bool(finite.all()):
-        bad = int((~finite).any(-1).sum())
-        raise ValueError(f"'{key}' contains {bad} points with NaN or infinite coordinates.")
+    if not finite:
+        return
+    is_finite = torch.isfinite(cloud)
+    if not bool(is_finite.all()):
+        bad = int((~is_finite).any(-1).sum())
+        raise ValueError(
+            f"'{key}' contains {bad} points with NaN or infinite coordinates. If they mark missing points "
+            "(an organized cloud), set cloud.num_points so the pipeline drops them and resamples."
+        )
 
 
 def _layouts(ndim: int) -> str:

@@ -10,6 +10,7 @@ from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, PolicyActionProcessorStep, ProcessorStepRegistry
 from torch import Tensor
 
+from lerobot_pointflowmatch.geometry.pointcloud import finite_points
 from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, orthonormalize_rot6d
 from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
@@ -20,8 +21,14 @@ class PointCloudInputStep(ObservationProcessorStep):
     """Bring the point cloud to the policy's key and layout, and reject bad clouds early.
 
     A single unbatched cloud (N, C) gets a batch dimension (LeRobot's batching step only
-    knows states and images). NaN or infinite points, an empty cloud, a wrong channel count
-    or a missing key raise a ValueError/KeyError that names the problem.
+    knows states and images). An empty cloud, a wrong channel count or a missing key raise
+    a ValueError/KeyError that names the problem.
+
+    Points with a NaN or infinite coordinate: with ``allow_missing_points`` (set when the
+    pipeline has a sampling step) they are missing points (organized clouds from ROS or
+    RealSense mark pixels without a return that way): the row becomes NaN and the
+    downstream steps drop it. Without it they are an error, since they would reach the
+    network. A non-finite colour on a finite point is always an error.
 
     When the cloud is not at ``pointcloud_key`` it is moved there from the first of
     ``source_keys`` present: LeRobot 0.4.4's lerobot-eval passes an environment's cloud only
@@ -31,11 +38,13 @@ class PointCloudInputStep(ObservationProcessorStep):
         pointcloud_key: where the policy reads the cloud.
         point_dim: expected channels per point (3, or 6 with colour).
         source_keys: other keys the cloud may arrive under, in order of preference.
+        allow_missing_points: treat points with non-finite coordinates as missing.
     """
 
     pointcloud_key: str = "observation.pointcloud"
     point_dim: int = 3
     source_keys: tuple[str, ...] = ("observation.environment_state",)
+    allow_missing_points: bool = False
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         if self.pointcloud_key not in observation:
@@ -50,7 +59,15 @@ class PointCloudInputStep(ObservationProcessorStep):
         cloud = torch.as_tensor(observation[self.pointcloud_key])
         if cloud.ndim == 2:
             cloud = cloud.unsqueeze(0)
-        check_pointcloud(cloud, self.point_dim, self.pointcloud_key)
+        if self.allow_missing_points and cloud.is_floating_point():
+            missing = ~finite_points(cloud)[..., None]
+            if bool(missing.any()):
+                cloud = torch.where(missing, torch.full_like(cloud, float("nan")), cloud)
+            check_pointcloud(cloud, self.point_dim, self.pointcloud_key, finite=False)
+            if not bool(torch.isfinite(cloud[..., 3:])[~missing.squeeze(-1)].all()):
+                raise ValueError(f"'{self.pointcloud_key}' has NaN or infinite colours on valid points.")
+        else:
+            check_pointcloud(cloud, self.point_dim, self.pointcloud_key)
         observation[self.pointcloud_key] = cloud
         return observation
 
@@ -59,6 +76,7 @@ class PointCloudInputStep(ObservationProcessorStep):
             "pointcloud_key": self.pointcloud_key,
             "point_dim": self.point_dim,
             "source_keys": list(self.source_keys),
+            "allow_missing_points": self.allow_missing_points,
         }
 
     def transform_features(

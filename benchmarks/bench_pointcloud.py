@@ -1,0 +1,148 @@
+"""Point-cloud processing speed: our processor steps beside open3d, on the same simulator clouds.
+
+    python benchmarks/bench_pointcloud.py [--device cpu|cuda] [--cameras 2 4 5] [--batch 64]
+
+For each camera count, clouds are back-projected from depth rendered by our simulator
+(128x128 per camera, ``--frames`` different scenes), then both pipelines do the same
+work: crop to the task's workspace, voxel downsampling (``--voxel``), random sampling to
+``--points``. Ours runs the registered steps (``pointflowmatch_pointcloud_crop``,
+``_voxel_downsample``, ``_pointcloud_sample``) on one frame and on a batch of ``--batch``
+frames at once, on ``--device``; open3d (CPU only) runs its ``crop``,
+``voxel_down_sample`` and an exact-count random choice per cloud, as it processes one cloud
+at a time, converting each float32 cloud to the float64 it stores. Times are medians over
+``--repeats``; the last column is open3d's time over ours.
+Requires the ``open3d`` extra (``pip install -e ".[open3d]"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
+from lerobot_pointflowmatch.geometry import pointcloud as pc
+from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig, pointcloud_steps
+from lerobot_pointflowmatch.processor.pointcloud_steps import join_missing
+
+CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead", "wrist")
+KEY = "observation.pointcloud"
+
+
+def simulator_clouds(task: str, frames: int, size: int) -> tuple[dict[int, torch.Tensor], tuple, tuple]:
+    """{camera count: (frames, count * size^2, 3) float32 world points, NaN where no return}, crop box."""
+    env = PandaPointCloudEnv(task, cameras=CAMERAS, camera_size=(size, size), render_mode=None)
+    depth, extrinsics = [], []
+    for seed in range(frames):
+        env.reset(seed=seed)
+        rendered = env._depth_renderer.render(env.sim.data)
+        depth.append(np.stack([rendered[c].depth for c in CAMERAS]))
+        extrinsics.append(np.stack([rendered[c].T_world_cam for c in CAMERAS]))
+    env.close()
+    depth = torch.from_numpy(np.stack(depth))
+    extrinsics = torch.from_numpy(np.stack(extrinsics)).float()
+    clouds = {}
+    for count in range(1, len(CAMERAS) + 1):
+        points, valid = pc.depth_to_points(depth[:, :count], env._intrinsics[:count], extrinsics[:, :count])
+        clouds[count] = join_missing(points, valid, (frames,))
+    return clouds, tuple(env.crop_low.tolist()), tuple(env.crop_high.tolist())
+
+
+def median_seconds(fn, repeats: int, sync=lambda: None) -> float:
+    fn()  # warm-up
+    sync()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        sync()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def open3d_pipeline(o3d, clouds: list[np.ndarray], box, voxel: float, points: int, rng) -> list[np.ndarray]:
+    out = []
+    for cloud in clouds:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.astype(np.float64)))
+        pcd = pcd.crop(box).voxel_down_sample(voxel)
+        kept = np.asarray(pcd.points)
+        out.append(kept[rng.choice(len(kept), points, replace=len(kept) < points)])
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="close_door")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--cameras", type=int, nargs="+", default=[2, 4, 5])
+    parser.add_argument("--size", type=int, default=128)
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument(
+        "--frames", type=int, default=16, help="distinct scenes (the batch cycles through them)"
+    )
+    parser.add_argument("--voxel", type=float, default=0.01)
+    parser.add_argument("--points", type=int, default=1024)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+
+    import open3d as o3d
+
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    clouds, low, high = simulator_clouds(args.task, args.frames, args.size)
+    config = PointCloudProcessingConfig(
+        crop_low=low, crop_high=high, voxel_size=args.voxel, num_points=args.points, eval_sampling="random"
+    )
+    steps = pointcloud_steps(config, KEY, use_color=False)[1:]  # crop, voxel, sample (no key mapping)
+    box = o3d.geometry.AxisAlignedBoundingBox(np.array(low), np.array(high))
+    rng = np.random.default_rng(0)
+
+    def o3d_run(batch: list[np.ndarray]) -> list[np.ndarray]:
+        return open3d_pipeline(o3d, batch, box, args.voxel, args.points, rng)
+
+    def ours(batch: torch.Tensor) -> torch.Tensor:
+        observation = {KEY: batch}
+        for step in steps:
+            observation = step.observation(observation)
+        return observation[KEY]
+
+    print(
+        f"task {args.task}, {args.size}x{args.size} depth per camera, crop + {args.voxel * 100:g} cm "
+        f"voxel + random {args.points} points; ours on {device} (torch {torch.__version__}, "
+        f"{torch.get_num_threads()} threads), open3d {o3d.__version__} on the CPU; median of {args.repeats}\n"
+    )
+    b = args.batch
+    print(
+        f"| cameras | raw points | after crop + voxel | ours ms/frame | open3d ms/frame | ours ms/batch {b} "
+        f"| open3d ms/batch {b} | open3d / ours (batch) |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for count in args.cameras:
+        frames = clouds[count]
+        index = torch.arange(args.batch) % len(frames)
+        batch = frames[index].to(device)
+        # open3d gets the same float32 clouds without their missing points (it has no notion of them).
+        numpy_batch = [c[np.isfinite(c).all(-1)] for c in frames[index].numpy()]
+        kept = ours(frames[:1])
+        assert kept.shape == (1, args.points, 3) and bool(torch.isfinite(kept).all())
+        voxels = steps[1].observation(steps[0].observation({KEY: frames[:1]}))[KEY]
+        n_voxels = int(torch.isfinite(voxels).all(-1).sum())
+        # The steps never modify their input, so the same tensors are reused across repeats.
+        t_ours_frame = median_seconds(lambda x=batch[:1]: ours(x), args.repeats * 3, sync)
+        t_ours_batch = median_seconds(lambda x=batch: ours(x), args.repeats, sync)
+        t_o3d_frame = median_seconds(lambda x=numpy_batch[:1]: o3d_run(x), args.repeats * 3)
+        t_o3d_batch = median_seconds(lambda x=numpy_batch: o3d_run(x), args.repeats)
+        print(
+            f"| {count} | {frames.shape[1]} | {n_voxels} | {t_ours_frame * 1e3:.1f} | "
+            f"{t_o3d_frame * 1e3:.1f} | {t_ours_batch * 1e3:.0f} | {t_o3d_batch * 1e3:.0f} | "
+            f"{t_o3d_batch / t_ours_batch:.1f}x |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,118 @@
+"""The paper's diffusion baseline: DDPM training, DDIM sampling (diffusers' ``DDIMScheduler``).
+
+Training: ``x_t = sqrt(a_t) x0 + sqrt(1 - a_t) noise`` at an integer timestep
+``t ~ U{0, ..., T - 1}``; the network sees ``(x_t, t, cond)`` and regresses ``noise``
+("epsilon", the paper's), ``x0`` ("sample") or ``v`` ("v_prediction").
+
+Sampling: k deterministic DDIM steps (eta = 0) from pure noise. The inference timesteps
+are spaced "trailing" by default: the first evaluation is at ``t = T - 1`` (pure noise)
+and the last step goes to ``alpha = 1`` (``set_alpha_to_one``), so k = 1 returns the
+network's (clipped) clean-sample estimate. diffusers' default "leading" spacing starts
+k = 1 at ``t = 0``, where the input is treated as almost clean, and returns the noise
+nearly unchanged; it is available for comparison.
+
+When k does not divide T, diffusers steps each time to ``t - T // k`` while the next
+evaluation sits at the rounded ``t - T / k``: a mismatch of at most one timestep, as in
+every diffusers DDIM pipeline.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+from diffusers import DDIMScheduler
+from torch import Tensor
+
+from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
+
+if TYPE_CHECKING:
+    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+
+DDIM_PREDICTIONS = ("epsilon", "sample", "v_prediction")
+BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
+TIMESTEP_SPACINGS = ("trailing", "leading", "linspace")
+
+
+class DDIM(FlowObjective):
+    """Args:
+    train_steps: T, diffusion steps of training (paper: 100).
+    beta_schedule: diffusers beta schedule (paper: "squaredcos_cap_v2").
+    prediction: "epsilon" (paper), "sample" or "v_prediction".
+    clip_sample: clip the clean-sample estimate to [-1, 1] at every step (paper: True);
+        the actions are min-max normalized to that range.
+    timestep_spacing: "trailing" (default, see the module docstring), "leading" or "linspace".
+    """
+
+    def __init__(
+        self,
+        train_steps: int = 100,
+        beta_schedule: str = "squaredcos_cap_v2",
+        prediction: str = "epsilon",
+        clip_sample: bool = True,
+        timestep_spacing: str = "trailing",
+    ):
+        for name, value, allowed in (
+            ("prediction", prediction, DDIM_PREDICTIONS),
+            ("beta_schedule", beta_schedule, BETA_SCHEDULES),
+            ("timestep_spacing", timestep_spacing, TIMESTEP_SPACINGS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"Unknown DDIM {name} {value!r}; choose one of {allowed}.")
+        if train_steps < 1:
+            raise ValueError(f"DDIM train_steps must be >= 1, got {train_steps}")
+        self.train_steps = train_steps
+        self.scheduler = DDIMScheduler(
+            num_train_timesteps=train_steps,
+            beta_schedule=beta_schedule,
+            prediction_type=prediction,
+            clip_sample=clip_sample,
+            set_alpha_to_one=True,
+            timestep_spacing=timestep_spacing,
+        )
+
+    @classmethod
+    def from_config(cls, config: PointFlowMatchConfig) -> DDIM:
+        return cls(
+            train_steps=config.ddim_train_steps,
+            beta_schedule=config.ddim_beta_schedule,
+            prediction=config.ddim_prediction_type,
+            clip_sample=config.ddim_clip_sample,
+            timestep_spacing=config.ddim_timestep_spacing,
+        )
+
+    def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
+        noise = torch.randn_like(actions)
+        t = torch.randint(0, self.train_steps, (actions.shape[0],), device=actions.device)
+        noisy = self.scheduler.add_noise(actions, noise, t)
+        out = net(noisy, t, cond)
+        prediction = self.scheduler.config.prediction_type
+        if prediction == "epsilon":
+            target = noise
+        elif prediction == "sample":
+            target = actions
+        else:
+            target = self.scheduler.get_velocity(actions, noise, t)
+        return (out - target) ** 2
+
+    @torch.no_grad()
+    def sample(
+        self,
+        net: VelocityNet,
+        cond: Tensor,
+        shape: tuple[int, int],
+        num_steps: int,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        if not 1 <= num_steps <= self.train_steps:
+            raise ValueError(
+                f"num_inference_steps must be in [1, ddim_train_steps={self.train_steps}], got {num_steps}"
+            )
+        batch = cond.shape[0]
+        x = torch.randn((batch, *shape), generator=generator, device=cond.device, dtype=cond.dtype)
+        scheduler = self.scheduler
+        scheduler.set_timesteps(num_steps, device=cond.device)  # cheap; k may change between calls
+        for t in scheduler.timesteps:
+            out = net(x, torch.full((batch,), int(t), device=cond.device, dtype=torch.long), cond)
+            x = scheduler.step(out, int(t), x, eta=0.0).prev_sample
+        return x

@@ -1,0 +1,979 @@
+"""``pfm-benchmark``: regenerate ``docs/RESULTS.md`` (and its plots) from the real CLIs.
+
+For each task it records the scripted-expert demos once (``pfm-record``, point clouds plus
+the RGB image of one camera), so every method trains on the same demos. For each method
+and training seed it trains with ``lerobot-train`` on one budget (steps, batch, seed) and
+evaluates with ``lerobot-eval`` on episode seeds the demos never used; PointFlowMatch's
+CFM and DDIM objectives are evaluated again at every k of ``--ks``. Each checkpoint's
+inference latency is timed in this process (see :func:`measure_latency`). The table
+(methods x tasks, mean and spread over training seeds, the paper's numbers beside), the k
+table, the machine, the budget and every command go to ``--results``; the plots beside it.
+
+    pfm-benchmark --budget ci                      # a smoke run (minutes)
+    pfm-benchmark --budget cpu                     # what a 2-core CPU does in a few hours
+    pfm-benchmark --budget cpu --resume --output-dir outputs/benchmark/<time>   # continue it
+
+Finished sub-runs (a checkpoint, an ``eval_info.json``, a latency file) are re-used when a
+run is continued with ``--resume``; unfinished ones are moved aside, never deleted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from lerobot_pointflowmatch.scripts.quickstart import (
+    EVAL_SEED,
+    console_script,
+    eval_progress,
+    run_streaming,
+    step,
+    train_progress,
+)
+
+TASK_ORDER = ("open_drawer", "unplug_charger", "close_door", "open_box")
+IMAGE_CAMERA = "front"
+LATENCY_FILE = "latency.json"
+
+# The paper (Chisari et al., CoRL 2024): RLBench, 8 tasks, 100 episodes x 3 seeds, k = 50.
+# A different benchmark (other tasks, simulator, demos and budget): for reference only.
+PAPER_MEAN = {
+    "pfm_cfm": 67.8,
+    "pfm_ddim": 68.0,
+    "pfm_cfm_so3": 67.4,
+    "diffusion_images": 18.7,
+}
+PAPER_KS = (1, 2, 4, 8, 16, 50)
+PAPER_K = {
+    "pfm_cfm": {"success": (36.8, 61.9, 66.0, 68.8, 69.3, 67.8), "latency_ms": (29, 49, 85, 149, 189, 354)},
+    "pfm_ddim": {"success": (19.4, 13.5, 66.3, 66.9, 66.3, 68.0), "latency_ms": (30, 50, 89, 149, 190, 362)},
+}
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    label: str
+    policy_type: str
+    objective: str | None = None  # PointFlowMatch's --policy.objective
+    k_sweep: bool = False  # evaluate at every --ks too
+    images: bool = False  # reads the RGB image instead of the cloud
+
+
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method("pfm_cfm", "PointFlowMatch (points, CFM)", "pointflowmatch", "cfm", k_sweep=True),
+        Method("pfm_ddim", "points + DDIM", "pointflowmatch", "ddim", k_sweep=True),
+        Method("pfm_cfm_so3", "points + CFM on SO(3)", "pointflowmatch", "cfm_so3"),
+        Method(
+            "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
+        ),
+    )
+}
+
+# PointFlowMatch's paper preset (configs/paper.json, frame_stride 1 as configs/tasks/*_paper.json:
+# the simulator records at 10 Hz, close to the paper's effective rate).
+PFM_PAPER_FLAGS = [
+    "--policy.horizon=32",
+    "--policy.pointnet_point_dims=[64,128,1024]",
+    "--policy.pointnet_head_dims=[512,256]",
+    "--policy.pointnet_norm=batch",
+    "--policy.down_dims=[256,512,1024]",
+    "--policy.time_embed_dim=256",
+    "--policy.prediction_type=velocity",
+    "--policy.num_inference_steps=50",
+    "--policy.integration_schedule=exponential",
+    "--policy.schedule_decay=4.0",
+    "--policy.time_scale=20.0",
+    "--policy.loss_weight_xyz=10.0",
+    "--policy.loss_weight_rot6d=10.0",
+    "--policy.loss_weight_gripper=1.0",
+    "--policy.optimizer_lr=3e-5",
+    "--policy.optimizer_weight_decay=1e-6",
+    "--policy.scheduler_warmup_steps=5000",
+    "--policy.ema_half_life_steps=1000",
+]
+
+
+@dataclass(frozen=True)
+class Budget:
+    description: str
+    tasks: tuple[str, ...]
+    seeds: tuple[int, ...]
+    num_episodes: int
+    steps: int
+    batch_size: int
+    eval_episodes: int
+    ks: tuple[int, ...]
+    points: int
+    cameras: tuple[str, ...] | None  # the cloud's cameras; None: the simulator's four
+    image_size: int
+    episode_length: int | None  # evaluation time limit in ticks; None: the task's own
+    num_workers: int
+    latency_repeats: int
+    pfm_flags: tuple[str, ...] = ()
+    diffusion_flags: tuple[str, ...] = ()
+
+
+BUDGETS: dict[str, Budget] = {
+    "ci": Budget(
+        description="smoke test of the pipeline: a few training steps, two evaluation episodes of 10 "
+        "ticks; the success rates mean nothing",
+        tasks=("close_door",),
+        seeds=(0,),
+        num_episodes=2,
+        steps=3,
+        batch_size=2,
+        eval_episodes=2,
+        ks=(1, 2),
+        points=64,
+        cameras=("front",),
+        image_size=64,
+        episode_length=10,
+        num_workers=0,
+        latency_repeats=3,
+        pfm_flags=("--policy.horizon=8",),
+        diffusion_flags=("--policy.down_dims=[32,64,128]", "--policy.horizon=8", "--policy.n_action_steps=4"),
+    ),
+    "cpu": Budget(
+        description="what a 2-core CPU runs in roughly 4 to 6 hours (estimated from the measured step "
+        "and episode times: about 25 min per task and seed for the four methods)",
+        tasks=TASK_ORDER,
+        seeds=(0, 1, 2),
+        num_episodes=20,
+        steps=500,
+        batch_size=16,
+        eval_episodes=10,
+        ks=(1, 2, 4, 8, 16),
+        points=256,
+        cameras=None,
+        image_size=96,
+        episode_length=None,
+        num_workers=1,
+        latency_repeats=20,
+        # The CPU preset (the config defaults); LeRobot's diffusion with the same U-Net widths, a
+        # warm-up that fits 500 steps and Diffusion Policy's 84 px random crop of a 96 px image.
+        diffusion_flags=(
+            "--policy.down_dims=[32,64,128]",
+            "--policy.scheduler_warmup_steps=100",
+            "--policy.crop_shape=[84,84]",
+        ),
+    ),
+    "paper": Budget(
+        description="paper-like: 100 demos, 4096 points, PointFlowMatch's paper preset, batch 128 for "
+        "about 1500 epochs, LeRobot's default diffusion (paper-size U-Net), 100 evaluation episodes; "
+        "for GPUs (--device cuda)",
+        tasks=TASK_ORDER,
+        seeds=(0, 1, 2),
+        num_episodes=100,
+        steps=40_000,
+        batch_size=128,
+        eval_episodes=100,
+        ks=(1, 2, 4, 8, 16),
+        points=4096,
+        cameras=None,
+        image_size=96,
+        episode_length=None,
+        num_workers=8,
+        latency_repeats=50,
+        pfm_flags=tuple(PFM_PAPER_FLAGS),
+        diffusion_flags=("--policy.crop_shape=[84,84]",),
+    ),
+}
+
+
+# ----------------------------------------------------------------------------- arguments
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Budgets (each field overridable by its flag):\n"
+        + "\n".join(
+            f"  {name}: {b.description}; {len(b.tasks)} task(s), seeds {list(b.seeds)}, "
+            f"{b.num_episodes} demos, {b.steps} steps x batch {b.batch_size}, {b.eval_episodes} eval "
+            f"episodes, {b.points} points"
+            for name, b in BUDGETS.items()
+        ),
+    )
+    parser.add_argument("--budget", choices=sorted(BUDGETS), default="cpu", help="preset (default cpu)")
+    parser.add_argument("--tasks", nargs="+", default=None, choices=TASK_ORDER)
+    parser.add_argument("--methods", nargs="+", default=None, choices=list(METHODS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds")
+    parser.add_argument("--num-episodes", type=int, default=None, help="demos per task")
+    parser.add_argument("--steps", type=int, default=None, help="training steps (every method)")
+    parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument("--eval-episodes", type=int, default=None)
+    parser.add_argument("--ks", nargs="+", type=int, default=None, help="inference steps for CFM and DDIM")
+    parser.add_argument("--points", type=int, default=None, help="points per cloud")
+    parser.add_argument("--episode-length", type=int, default=None, help="evaluation time limit (ticks)")
+    parser.add_argument("--num-workers", type=int, default=None, help="lerobot-train data-loader workers")
+    parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of every CLI")
+    parser.add_argument("--device", default="cpu", help="--policy.device of training and evaluation")
+    parser.add_argument(
+        "--output-dir", type=Path, default=None, help="runs; default outputs/benchmark/<time>"
+    )
+    parser.add_argument("--results", type=Path, default=Path("docs/RESULTS.md"), help="the report to write")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
+    )
+    return parser
+
+
+def resolve_settings(args: argparse.Namespace) -> dict:
+    """The budget preset with the command line's overrides: everything a run depends on."""
+    budget = BUDGETS[args.budget]
+    pick = lambda value, default: default if value is None else value  # noqa: E731
+    settings = {
+        "budget": args.budget,
+        "tasks": list(pick(args.tasks, budget.tasks)),
+        "methods": list(pick(args.methods, METHODS)),
+        "seeds": list(pick(args.seeds, budget.seeds)),
+        "num_episodes": pick(args.num_episodes, budget.num_episodes),
+        "steps": pick(args.steps, budget.steps),
+        "batch_size": pick(args.batch_size, budget.batch_size),
+        "eval_episodes": pick(args.eval_episodes, budget.eval_episodes),
+        "ks": list(pick(args.ks, budget.ks)),
+        "points": pick(args.points, budget.points),
+        "cameras": list(budget.cameras) if budget.cameras else None,
+        "image_camera": IMAGE_CAMERA,
+        "image_size": budget.image_size,
+        "episode_length": pick(args.episode_length, budget.episode_length),
+        "num_workers": pick(args.num_workers, budget.num_workers),
+        "threads": args.threads,
+        "device": args.device,
+        "latency_repeats": budget.latency_repeats,
+        "pfm_flags": list(budget.pfm_flags),
+        "diffusion_flags": list(budget.diffusion_flags),
+        "eval_seed": EVAL_SEED,
+    }
+    return settings
+
+
+# The settings a finished sub-run depends on: a resumed benchmark must keep them.
+FINGERPRINT = (
+    "num_episodes",
+    "steps",
+    "batch_size",
+    "eval_episodes",
+    "points",
+    "cameras",
+    "image_size",
+    "episode_length",
+    "pfm_flags",
+    "diffusion_flags",
+    "eval_seed",
+)
+
+
+def available_objectives() -> set[str]:
+    try:
+        from lerobot_pointflowmatch.flows import OBJECTIVES
+    except Exception:  # an objective module being edited may not import
+        return {"cfm"}
+    return set(OBJECTIVES)
+
+
+# ----------------------------------------------------------------------------- commands
+def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
+    size = str(settings["image_size"])
+    return [
+        console_script("pfm-record"),
+        "--task", task,
+        "--num-episodes", str(settings["num_episodes"]),
+        "--root", str(data_dir),
+        "--repo-id", f"local/pfm_{task}",
+        "--points", str(settings["points"]),
+        *(["--cameras", *settings["cameras"]] if settings["cameras"] else []),
+        "--images", settings["image_camera"],
+        "--image-size", size, size,
+    ]  # fmt: skip
+
+
+def train_command(
+    settings: dict, method: Method, task: str, seed: int, data_dir: Path, out: Path
+) -> list[str]:
+    steps = settings["steps"]
+    if method.policy_type == "pointflowmatch":
+        policy = [
+            "--policy.type=pointflowmatch",
+            f"--policy.objective={method.objective}",
+            *settings["pfm_flags"],
+        ]
+    else:
+        policy = [f"--policy.type={method.policy_type}", *settings["diffusion_flags"]]
+    return [
+        console_script("lerobot-train"),
+        *policy,
+        f"--dataset.repo_id=local/pfm_{task}",
+        f"--dataset.root={data_dir}",
+        f"--policy.device={settings['device']}",
+        "--policy.push_to_hub=false",
+        f"--steps={steps}",
+        f"--batch_size={settings['batch_size']}",
+        f"--save_freq={steps}",
+        f"--log_freq={max(1, steps // 10)}",
+        f"--num_workers={settings['num_workers']}",
+        f"--seed={seed}",
+        "--wandb.enable=false",
+        f"--output_dir={out}",
+    ]
+
+
+def env_flags(settings: dict, task: str, images: bool) -> list[str]:
+    flags = ["--env.type=panda_pointcloud", f"--env.task={task}", f"--env.num_points={settings['points']}"]
+    if settings["cameras"]:
+        flags.append(f"--env.cameras=[{','.join(settings['cameras'])}]")
+    if images:
+        size = settings["image_size"]
+        flags += [
+            f"--env.image_cameras=[{settings['image_camera']}]",
+            f"--env.image_height={size}",
+            f"--env.image_width={size}",
+        ]
+    if settings["episode_length"]:
+        flags.append(f"--env.episode_length={settings['episode_length']}")
+    return flags
+
+
+def eval_command(
+    settings: dict, method: Method, task: str, checkpoint: Path, out: Path, k: int | None
+) -> list[str]:
+    return [
+        console_script("lerobot-eval"),
+        f"--policy.path={checkpoint}",
+        f"--policy.device={settings['device']}",
+        *([f"--policy.num_inference_steps={k}"] if k is not None else []),
+        *env_flags(settings, task, method.images),
+        f"--eval.n_episodes={settings['eval_episodes']}",
+        "--eval.batch_size=1",
+        f"--seed={settings['eval_seed']}",
+        f"--output_dir={out}",
+    ]
+
+
+def shown(command: list[str]) -> str:
+    """The command as a user types it (console scripts by name, paths as given)."""
+    return shlex.join([Path(command[0]).name, *command[1:]])
+
+
+# ----------------------------------------------------------------------------- latency
+def measure_latency(
+    checkpoint: Path, settings: dict, task: str, images: bool, k: int | None, repeats: int
+) -> dict:
+    """Median wall time of one policy call on a fixed observation, with an empty action queue.
+
+    The observation is the first one of evaluation episode 0 (``reset(seed=eval_seed)``),
+    converted as lerobot-eval converts it; each call is ``policy.reset()``, the saved
+    pre-processor, ``select_action`` (so the whole chunk is predicted: encoding plus k
+    integration or denoising steps) and the post-processor, after one warm-up call.
+    """
+    import numpy as np
+    import torch
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the env)
+    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
+    from lerobot_pointflowmatch.envs.registration import make_panda_env
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(settings["threads"])
+    try:
+        config = PreTrainedConfig.from_pretrained(checkpoint)
+        config.device = settings["device"]
+        if k is not None:
+            config.num_inference_steps = k
+        policy = get_policy_class(config.type).from_pretrained(checkpoint, config=config).eval()
+        pre, post = make_pre_post_processors(
+            config,
+            pretrained_path=str(checkpoint),
+            preprocessor_overrides={"device_processor": {"device": settings["device"]}},
+        )
+        size = settings["image_size"]
+        env_config = PandaPointCloudEnvConfig(
+            task=task,
+            num_points=settings["points"],
+            image_cameras=(settings["image_camera"],) if images else (),
+            image_height=size,
+            image_width=size,
+            **({"cameras": tuple(settings["cameras"])} if settings["cameras"] else {}),
+        )
+        env = make_panda_env(task, **env_config.gym_kwargs)
+        try:
+            obs, _ = env.reset(seed=settings["eval_seed"])
+            description = env.unwrapped.task_description
+        finally:
+            env.close()
+        batched = {
+            key: (
+                {c: v[None] for c, v in value.items()} if isinstance(value, dict) else np.asarray(value)[None]
+            )
+            for key, value in obs.items()
+        }
+        observation = preprocess_observation(batched) | {"task": [description]}
+
+        def call() -> float:
+            start = time.perf_counter()
+            policy.reset()
+            with torch.inference_mode():
+                post(policy.select_action(pre(dict(observation))))
+            if settings["device"].startswith("cuda"):
+                torch.cuda.synchronize()
+            return time.perf_counter() - start
+
+        call()
+        times = [call() for _ in range(repeats)]
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "latency_ms": 1000 * statistics.median(times),
+        "repeats": repeats,
+        # LeRobot's diffusion: None means all of its num_train_timesteps DDPM steps.
+        "num_inference_steps": getattr(policy.config, "num_inference_steps", None)
+        or getattr(policy.config, "num_train_timesteps", None),
+        "n_action_steps": getattr(policy.config, "n_action_steps", None),
+    }
+
+
+# ----------------------------------------------------------------------------- runs
+def move_aside(path: Path) -> None:
+    """An unfinished sub-run: keep it, under another name, for inspection."""
+    target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
+    path.rename(target)
+    step(f"    moved the unfinished {path} aside to {target.name}")
+
+
+def cli_env(settings: dict) -> dict:
+    return os.environ | {
+        "HF_HUB_OFFLINE": "1",
+        "WANDB_MODE": "disabled",
+        "PYTHONUNBUFFERED": "1",
+        "OMP_NUM_THREADS": str(settings["threads"]),
+    }
+
+
+def run_logged(command: list[str], log: Path, settings: dict, show, commands: list[str]) -> float:
+    """Run a CLI (output to ``log``), note its command; returns its seconds."""
+    commands.append(shown(command))
+    (log.parent / f"{log.stem}.command.txt").write_text(shown(command) + "\n")
+    start = time.perf_counter()
+    run_streaming(command, log, cli_env(settings), show)
+    seconds = time.perf_counter() - start
+    (log.parent / f"{log.stem}.seconds").write_text(f"{seconds:.1f}\n")
+    return seconds
+
+
+def previous_command(log: Path) -> str | None:
+    path = log.parent / f"{log.stem}.command.txt"
+    return path.read_text().strip() if path.exists() else None
+
+
+def record_progress(line: str) -> str | None:
+    return line.strip() if "kept " in line or "Error" in line else None
+
+
+class Benchmark:
+    def __init__(self, settings: dict, run_dir: Path):
+        self.settings, self.run_dir = settings, run_dir
+        self.commands: list[str] = []
+        self.failures: list[str] = []
+        path = run_dir / "results.json"
+        self.results = json.loads(path.read_text()) if path.exists() else {}
+        self.results.setdefault("runs", {})
+
+    def save(self) -> None:
+        (self.run_dir / "results.json").write_text(json.dumps(self.results, indent=1))
+
+    def cli(self, command: list[str], log: Path, show, done: Path) -> float | None:
+        """Run unless ``done`` exists (then re-use it); ``None`` on failure."""
+        if done.exists():
+            previous = previous_command(log)
+            if previous:
+                self.commands.append(previous)
+            seconds = log.parent / f"{log.stem}.seconds"
+            return float(seconds.read_text()) if seconds.exists() else math.nan
+        try:
+            return run_logged(command, log, self.settings, show, self.commands)
+        except SystemExit as error:
+            self.failures.append(str(error))
+            step(f"    FAILED: {error}")
+            return None
+
+    def record(self, task: str) -> Path | None:
+        data_dir = self.run_dir / task / "data"
+        done = data_dir / "meta" / "info.json"
+        if data_dir.exists() and not done.exists():
+            move_aside(data_dir)
+        if not done.exists():
+            step(
+                f"{task}: recording {self.settings['num_episodes']} expert demos (+ the {IMAGE_CAMERA} image)"
+            )
+        else:
+            step(f"{task}: re-using the demos at {data_dir}")
+        data_dir.parent.mkdir(parents=True, exist_ok=True)
+        log = data_dir.parent / "record.log"
+        seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
+        return None if seconds is None else data_dir
+
+    def run_method(self, task: str, method: Method, seed: int, data_dir: Path) -> None:
+        settings = self.settings
+        sub = self.run_dir / task / method.name / f"seed{seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        entry = (
+            self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
+        )
+        train_dir = sub / "train"
+        checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+        done = checkpoint / "train_config.json"
+        if train_dir.exists() and not done.exists():
+            move_aside(train_dir)
+        where = f"{task} / {method.name} / seed {seed}"
+        step(
+            f"{where}: {'re-using the checkpoint' if done.exists() else 'training'} "
+            f"({settings['steps']} steps, batch {settings['batch_size']}; log {sub / 'train.log'})"
+        )
+        command = train_command(settings, method, task, seed, data_dir, train_dir)
+        seconds = self.cli(command, sub / "train.log", train_progress, done)
+        if seconds is None:
+            return
+        entry["train_seconds"] = seconds
+        ks = [None] + (settings["ks"] if method.k_sweep else [])
+        for k in ks:
+            name = "eval" if k is None else f"eval_k{k}"
+            eval_dir = sub / name
+            info_path = eval_dir / "eval_info.json"
+            if eval_dir.exists() and not info_path.exists():
+                move_aside(eval_dir)
+            label = "default k" if k is None else f"k = {k}"
+            step(
+                f"{where}: {'re-using' if info_path.exists() else 'evaluating'} ({label}, "
+                f"{settings['eval_episodes']} episodes; log {sub / (name + '.log')})"
+            )
+            command = eval_command(settings, method, task, checkpoint, eval_dir, k)
+            seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
+            if seconds is None:
+                continue
+            overall = json.loads(info_path.read_text())["overall"]
+            latency_path = eval_dir / LATENCY_FILE
+            if not latency_path.exists():
+                latency = measure_latency(
+                    checkpoint, settings, task, method.images, k, settings["latency_repeats"]
+                )
+                latency_path.write_text(json.dumps(latency, indent=1))
+            latency = json.loads(latency_path.read_text())
+            result = {
+                "success": overall["pc_success"],
+                "n_episodes": overall["n_episodes"],
+                "avg_sum_reward": overall.get("avg_sum_reward"),
+                "eval_seconds": seconds,
+                **latency,
+            }
+            step(
+                f"    {where} ({label}): success {result['success']:.0f}% of {result['n_episodes']}, "
+                f"{result['latency_ms']:.1f} ms per policy call"
+            )
+            if k is None:
+                entry["main"] = result
+            else:
+                entry.setdefault("k", {})[str(k)] = result
+            self.save()
+
+
+def machine_info(device: str) -> dict:
+    import lerobot
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).resolve().parent,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "gpu": gpu,
+        "device": device,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "lerobot": getattr(lerobot, "__version__", "?"),
+        "platform": platform.platform(),
+        "commit": commit,
+    }
+
+
+# ----------------------------------------------------------------------------- report
+def mean_std(values: list[float]) -> tuple[float, float, int] | None:
+    values = [v for v in values if v is not None and not math.isnan(v)]
+    if not values:
+        return None
+    return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0), len(values)
+
+
+def cell(stats: tuple[float, float, int] | None, digits: int = 1) -> str:
+    if stats is None:
+        return "–"
+    mean, std, n = stats
+    return f"{mean:.{digits}f} ± {std:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
+
+
+def success_stats(results: dict, task: str, method: str) -> tuple[float, float, int] | None:
+    seeds = results["runs"].get(task, {}).get(method, {})
+    return mean_std([r["main"]["success"] for r in seeds.values() if "main" in r])
+
+
+def across_tasks(results: dict, method: str, tasks: list[str], value) -> tuple[float, float, int] | None:
+    """Per training seed, the mean over tasks of ``value(entry)``; then mean and std over seeds.
+
+    A seed counts only when every task has the value (else the mean mixes tasks)."""
+    per_seed = []
+    for seed in results["settings"]["seeds"]:
+        values = [value(results["runs"].get(t, {}).get(method, {}).get(str(seed), {})) for t in tasks]
+        if values and all(v is not None for v in values):
+            per_seed.append(statistics.fmean(values))
+    return mean_std(per_seed)
+
+
+def main_value(entry: dict, key: str = "success"):
+    return entry.get("main", {}).get(key)
+
+
+def k_value(entry: dict, k: int, key: str):
+    return entry.get("k", {}).get(str(k), {}).get(key)
+
+
+def render_markdown(
+    results: dict, png_names: tuple[str, str] = ("results_success.png", "results_k.png")
+) -> str:
+    """The report; ``results`` as :class:`Benchmark` writes it (settings, machine, runs, commands)."""
+    s, machine = results["settings"], results["machine"]
+    tasks, methods, ks = s["tasks"], [m for m in s["methods"] if m in METHODS], s["ks"]
+    lines = ["# Results", ""]
+    if s["budget"] == "ci":
+        lines += [
+            "> **CI-budget smoke run.** A few training steps and two short evaluation episodes: this "
+            "checks that the pipeline runs end to end; the success rates below say nothing about the "
+            "methods. Regenerate with a real budget (see [Commands](#commands)).",
+            "",
+        ]
+    lines += [
+        f"Generated by `{results['invocation']}` on {results['date']} "
+        f"({results.get('total_minutes', math.nan):.1f} min). Every method trains on the same demos with "
+        "the same budget and is evaluated on the same episodes, whose seeds the demos never used.",
+        "",
+        "## Machine",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| CPU | {machine['cpu']} ({machine['cores']} cores) |",
+        f"| GPU | {machine['gpu'] or 'none'} (device `{machine['device']}`) |",
+        f"| software | Python {machine['python']}, torch {machine['torch']}, lerobot {machine['lerobot']} |",
+        f"| platform | {machine['platform']} |",
+        f"| commit | {machine.get('commit') or '?'} |",
+        "",
+        "## Budget",
+        "",
+        f"Preset `{s['budget']}`{': ' + BUDGETS[s['budget']].description if s['budget'] in BUDGETS else ''}.",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| tasks | {', '.join(f'`{t}`' for t in tasks)} |",
+        f"| demos per task | {s['num_episodes']} scripted-expert episodes (`pfm-record`), the same for all |",
+        f"| observations | {s['points']}-point clouds from "
+        f"{'cameras ' + ', '.join(s['cameras']) if s['cameras'] else 'the four default cameras'}; "
+        f"the `{s['image_camera']}` RGB image at {s['image_size']} x {s['image_size']} for the image one |",
+        f"| training | {s['steps']} steps, batch {s['batch_size']}, per training seed "
+        f"{', '.join(map(str, s['seeds']))} (`lerobot-train --seed`) |",
+        f"| evaluation | {s['eval_episodes']} episodes per run (`lerobot-eval`, seeds {s['eval_seed']} + i), "
+        f"time limit {s['episode_length'] or 'the task default'} ticks |",
+        f"| k sweep | {', '.join(map(str, ks))} (CFM and DDIM) |",
+        f"| PointFlowMatch flags | {' '.join(f'`{f}`' for f in s['pfm_flags']) or 'the CPU preset'} |",
+        f"| diffusion flags | {' '.join(f'`{f}`' for f in s['diffusion_flags']) or 'LeRobot defaults'} |",
+        "",
+        "## Success rate (%)",
+        "",
+        "Mean ± standard deviation over training seeds (n = number of seeds with a result); the mean "
+        "column averages the tasks per seed first. Each method at its default inference steps "
+        "(PointFlowMatch's preset k, LeRobot diffusion's 100 DDPM steps).",
+        "",
+        "| method | " + " | ".join(f"`{t}`" for t in tasks) + " | mean | paper (RLBench, 8 tasks) |",
+        "|---|" + "---:|" * (len(tasks) + 2),
+    ]
+    for m in methods:
+        row = [cell(success_stats(results, t, m)) for t in tasks]
+        row.append(cell(across_tasks(results, m, tasks, main_value)))
+        paper = PAPER_MEAN.get(m)
+        lines.append(f"| {METHODS[m].label} | " + " | ".join(row) + f" | {paper if paper else '–'} |")
+    n_seeds = {m: max([success_stats(results, t, m) or (0, 0, 0) for t in tasks], key=lambda x: x[2])[2]
+               for m in methods}  # fmt: skip
+    lines += [
+        "",
+        "Seeds with a result per method: " + ", ".join(f"{m} {n_seeds[m]}" for m in methods) + ".",
+        "The paper's column is the mean over its 8 RLBench tasks (100 episodes x 3 seeds, k = 50, "
+        "far larger training budget): **a different benchmark**, for reference only, not comparable "
+        "cell by cell.",
+        "",
+        f"![success per task]({png_names[0]})",
+        "",
+    ]
+    k_methods = [m for m in methods if METHODS[m].k_sweep]
+    if k_methods and ks:
+        lines += [
+            "## Inference steps k",
+            "",
+            "Success (%) and latency (ms per policy call) against k, mean over the tasks per seed, then "
+            "mean ± std over seeds. Latency: median of repeated calls on one fixed observation (see "
+            "Notes); the paper's times are as printed there (hardware not stated).",
+            "",
+            "| | " + " | ".join(f"k = {k}" for k in ks) + " |",
+            "|---|" + "---:|" * len(ks),
+        ]
+        for m in k_methods:
+            name = "CFM" if METHODS[m].objective == "cfm" else "DDIM"
+            for key, unit, digits in (("success", "success (%)", 1), ("latency_ms", "latency (ms)", 1)):
+                ours = [
+                    cell(across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)), digits)
+                    for k in ks
+                ]
+                lines.append(f"| {name} {unit}, ours | " + " | ".join(ours) + " |")
+                paper = PAPER_K.get(m, {}).get(key)
+                if paper:
+                    row = [str(paper[PAPER_KS.index(k)]) if k in PAPER_KS else "–" for k in ks]
+                    lines.append(f"| {name} {unit}, paper | " + " | ".join(row) + " |")
+        lines += [
+            "",
+            "The paper (k = 50 too): CFM 67.8 % in 354 ms, DDIM 68.0 % in 362 ms.",
+            "",
+            f"![success and latency against k]({png_names[1]})",
+            "",
+        ]
+    lines += ["## Per run", "", "<details><summary>Every evaluation</summary>", ""]
+    lines += [
+        "| task | method | seed | k | success (%) | episodes | latency (ms) | train (s) | eval (s) |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for t in tasks:
+        for m in methods:
+            for seed, entry in sorted(results["runs"].get(t, {}).get(m, {}).items(), key=lambda x: int(x[0])):
+                evals = [("default", entry["main"])] if "main" in entry else []
+                evals += sorted(entry.get("k", {}).items(), key=lambda x: int(x[0]))
+                for k, r in evals:
+                    k_shown = f"default ({r.get('num_inference_steps')})" if k == "default" else k
+                    lines.append(
+                        f"| {t} | {m} | {seed} | {k_shown} | {r['success']:.0f} | {r['n_episodes']} | "
+                        f"{r['latency_ms']:.1f} | {entry.get('train_seconds', math.nan):.0f} | "
+                        f"{r.get('eval_seconds', math.nan):.0f} |"
+                    )
+    lines += ["", "</details>", ""]
+    if results.get("failures"):
+        lines += ["## Failures", ""] + [f"- {f}" for f in results["failures"]] + [""]
+    if results.get("skipped"):
+        lines += ["## Skipped", ""] + [f"- {f}" for f in results["skipped"]] + [""]
+    lines += [
+        "## Notes",
+        "",
+        "- Latency is measured by `pfm-benchmark` itself, not by lerobot-eval: the checkpoint is loaded "
+        "in-process, the first observation of evaluation episode 0 is converted as lerobot-eval converts "
+        "it, and one call is `policy.reset()` + pre-processor + `select_action` + post-processor, so the "
+        "queue is empty and the whole chunk is predicted (encoding plus k integration or denoising "
+        f"steps); median of the budget's repeats after a warm-up, {s['threads']} torch thread(s). "
+        "PointFlowMatch executes one action per call; LeRobot's diffusion executes `n_action_steps` "
+        "actions per call.",
+        "- A run's success is lerobot-eval's `pc_success` from its `eval_info.json`.",
+        "",
+        "## Commands",
+        "",
+        "Regenerate this file (add `--resume --output-dir <dir>` to continue an interrupted run):",
+        "",
+        "```bash",
+        results["invocation"],
+        "```",
+        "",
+        f"<details><summary>Every command it ran ({len(results.get('commands', []))})</summary>",
+        "",
+        "```bash",
+        *results.get("commands", []),
+        "```",
+        "",
+        "</details>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot(results: dict, success_png: Path, k_png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = results["settings"]
+    tasks, methods, ks = s["tasks"], [m for m in s["methods"] if m in METHODS], s["ks"]
+    groups = [*tasks, "mean"]
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.8 + 1.6 * len(groups)), 4.4))
+    width = 0.8 / max(1, len(methods))
+    for i, m in enumerate(methods):
+        stats = [success_stats(results, t, m) for t in tasks] + [across_tasks(results, m, tasks, main_value)]
+        means = [st[0] if st else 0.0 for st in stats]
+        stds = [st[1] if st else 0.0 for st in stats]
+        xs = [g + (i - (len(methods) - 1) / 2) * width for g in range(len(groups))]
+        ax.bar(xs, means, width, yerr=stds, capsize=3, label=METHODS[m].label)
+        if m in PAPER_MEAN:
+            paper_label = "paper (RLBench mean, another benchmark)" if i == 0 else None
+            ax.plot(xs[-1], PAPER_MEAN[m], "k_", markersize=12, markeredgewidth=2, label=paper_label)
+    ax.set_xticks(range(len(groups)), groups)
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"success over training seeds (budget {s['budget']})")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
+    fig.tight_layout()
+    fig.savefig(success_png, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+    fig, (ax_s, ax_t) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for m in (m for m in methods if METHODS[m].k_sweep):
+        name = "CFM" if METHODS[m].objective == "cfm" else "DDIM"
+        for ax, key in ((ax_s, "success"), (ax_t, "latency_ms")):
+            stats = [across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks]
+            pts = [(k, st) for k, st in zip(ks, stats, strict=True) if st]
+            if pts:
+                line = ax.errorbar(
+                    [k for k, _ in pts], [st[0] for _, st in pts], yerr=[st[1] for _, st in pts],
+                    marker="o", capsize=3, label=f"{name} (ours)",
+                )  # fmt: skip
+                color = line[0].get_color()
+            else:
+                color = None
+            paper = PAPER_K.get(m, {}).get(key)
+            if paper:
+                ax.plot(PAPER_KS, paper, "--", marker="x", color=color, alpha=0.6, label=f"{name} (paper)")
+    ticks = sorted({*ks, *PAPER_KS})
+    for ax, label in ((ax_s, "success (%)"), (ax_t, "latency per policy call (ms)")):
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(ticks, [str(k) for k in ticks])
+        ax.set_xlabel("inference steps k")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    ax_s.set_ylim(0, 105)
+    ax_t.set_yscale("log")
+    fig.suptitle(f"success and latency against k (budget {s['budget']}; paper: RLBench, other hardware)")
+    fig.tight_layout()
+    fig.savefig(k_png, dpi=120)
+    plt.close(fig)
+
+
+def write_report(results: dict, results_path: Path) -> tuple[Path, Path]:
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    stem = results_path.stem.lower()
+    success_png = results_path.with_name(f"{stem}_success.png")
+    k_png = results_path.with_name(f"{stem}_k.png")
+    plot(results, success_png, k_png)
+    results_path.write_text(render_markdown(results, (success_png.name, k_png.name)))
+    return success_png, k_png
+
+
+# ----------------------------------------------------------------------------- main
+def invocation(argv: list[str] | None) -> str:
+    return shlex.join(["pfm-benchmark", *(sys.argv[1:] if argv is None else argv)])
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    settings = resolve_settings(args)
+    run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    manifest = run_dir / "benchmark.json"
+    if run_dir.exists():
+        if not args.resume:
+            raise SystemExit(
+                f"{run_dir} already exists; pass --resume to continue it (finished runs are re-used) or "
+                "choose another --output-dir (nothing was touched)."
+            )
+        if not manifest.exists():
+            raise SystemExit(
+                f"{run_dir} is not a pfm-benchmark run (no benchmark.json); nothing was touched."
+            )
+        before = json.loads(manifest.read_text())
+        changed = [k for k in FINGERPRINT if before.get(k) != settings[k]]
+        if changed:
+            raise SystemExit(
+                f"--resume with a different budget ({', '.join(changed)}: "
+                f"{[before.get(k) for k in changed]} before, {[settings[k] for k in changed]} now); "
+                "finished runs would not be comparable. Use another --output-dir."
+            )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    manifest.write_text(json.dumps(settings, indent=1))
+    objectives = available_objectives()
+    skipped = []
+    methods = []
+    for name in settings["methods"]:
+        method = METHODS[name]
+        if method.objective and method.objective not in objectives:
+            message = (
+                f"{name}: --policy.objective={method.objective} is not available in this installation "
+                f"(objectives: {sorted(objectives)}); skipped"
+            )
+            step(f"SKIP {message}")
+            skipped.append(message)
+        else:
+            methods.append(method)
+    start = time.perf_counter()
+    bench = Benchmark(settings, run_dir)
+    step(
+        f"pfm-benchmark, budget {settings['budget']}: tasks {settings['tasks']}, methods "
+        f"{[m.name for m in methods]}, seeds {settings['seeds']}, {settings['steps']} steps, in {run_dir}"
+    )
+    import datasets
+
+    datasets.disable_progress_bars()
+    for task in settings["tasks"]:
+        data_dir = bench.record(task)
+        if data_dir is None:
+            continue
+        for seed in settings["seeds"]:
+            for method in methods:
+                bench.run_method(task, method, seed, data_dir)
+    bench.results.update(
+        settings=settings,
+        machine=machine_info(settings["device"]),
+        invocation=invocation(argv),
+        date=f"{datetime.now():%Y-%m-%d %H:%M}",
+        total_minutes=(time.perf_counter() - start) / 60,
+        commands=bench.commands,
+        failures=bench.failures,
+        skipped=skipped,
+    )
+    bench.save()
+    success_png, k_png = write_report(bench.results, args.results)
+    step(f"wrote {args.results}, {success_png} and {k_png} (runs and results.json in {run_dir})")
+    if bench.failures:
+        raise SystemExit(f"{len(bench.failures)} run(s) failed: " + "; ".join(bench.failures))
+
+
+if __name__ == "__main__":
+    main()

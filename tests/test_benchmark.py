@@ -1,0 +1,153 @@
+"""pfm-benchmark: the report from a results dict (fast), and a CI-budget run through the real
+CLIs (pfm-record, lerobot-train, lerobot-eval) end to end (slow)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import pytest
+
+from lerobot_pointflowmatch.scripts import benchmark
+from lerobot_pointflowmatch.scripts.quickstart import console_script
+
+TASKS = ["close_door", "open_box"]
+
+
+def fake_results() -> dict:
+    """Two tasks, two seeds, every method; cfm and ddim with a k sweep 1, 2, 4."""
+    runs = {}
+    for t, task in enumerate(TASKS):
+        for method in benchmark.METHODS.values():
+            for seed in (0, 1):
+                success = 10.0 * (t + 1) + 20.0 * seed
+                evaluation = {"success": success, "n_episodes": 10, "latency_ms": 5.0, "eval_seconds": 9.0}
+                entry = {"train_seconds": 60.0, "main": evaluation | {"num_inference_steps": 10}}
+                if method.k_sweep:
+                    entry["k"] = {
+                        str(k): evaluation | {"success": 10.0 * k, "latency_ms": 2.0 * k + seed}
+                        for k in (1, 2, 4)
+                    }
+                runs.setdefault(task, {}).setdefault(method.name, {})[str(seed)] = entry
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "cpu"]))
+    settings |= {"tasks": TASKS, "seeds": [0, 1], "ks": [1, 2, 4]}
+    machine = {
+        "cpu": "Test CPU",
+        "cores": 2,
+        "gpu": None,
+        "device": "cpu",
+        "python": "3.11",
+        "torch": "2.10",
+        "lerobot": "0.4.4",
+        "platform": "Linux",
+        "commit": "abc1234",
+    }
+    return {
+        "settings": settings,
+        "machine": machine,
+        "runs": runs,
+        "invocation": "pfm-benchmark --budget cpu",
+        "date": "2026-01-01 00:00",
+        "total_minutes": 12.0,
+        "commands": ["pfm-record --task close_door ...", "lerobot-train --policy.type=pointflowmatch ..."],
+        "failures": [],
+        "skipped": [],
+    }
+
+
+def table_rows(markdown: str, first_cell: str) -> list[list[str]]:
+    return [
+        [c.strip() for c in line.strip("|").split("|")]
+        for line in markdown.splitlines()
+        if line.startswith(f"| {first_cell}")
+    ]
+
+
+def test_markdown_table_from_a_results_dict(tmp_path):
+    results = fake_results()
+    markdown = benchmark.render_markdown(results)
+    (header,) = table_rows(markdown, "method")
+    assert header == ["method", "`close_door`", "`open_box`", "mean", "paper (RLBench, 8 tasks)"]
+    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM)")
+    # close_door: seeds 10 and 30; open_box: 20 and 40; per-seed task means 15 and 35.
+    assert cfm[1:] == ["20.0 ± 14.1", "30.0 ± 14.1", "25.0 ± 14.1", "67.8"]
+    (diffusion,) = table_rows(markdown, "Diffusion Policy")
+    assert diffusion[-1] == "18.7"
+    assert table_rows(markdown, "points + DDIM")[0][-1] == "68.0"
+    assert table_rows(markdown, "points + CFM on SO(3)")[0][-1] == "67.4"
+    # The k table: ours beside the paper's at the same k.
+    assert table_rows(markdown, "CFM success (%), ours")[0][1:] == ["10.0 ± 0.0", "20.0 ± 0.0", "40.0 ± 0.0"]
+    assert table_rows(markdown, "CFM success (%), paper")[0][1:] == ["36.8", "61.9", "66.0"]
+    assert table_rows(markdown, "DDIM latency (ms), ours")[0][1:] == ["2.5 ± 0.7", "4.5 ± 0.7", "8.5 ± 0.7"]
+    assert table_rows(markdown, "DDIM latency (ms), paper")[0][1:] == ["30", "50", "89"]
+    for text in (
+        "Test CPU (2 cores)",
+        "lerobot 0.4.4",
+        "pfm-benchmark --budget cpu",
+        "lerobot-train --policy",
+    ):
+        assert text in markdown
+    assert "CI-budget smoke run" not in markdown
+
+    # A missing seed leaves the cell on the other seed and the mean column on complete seeds.
+    del results["runs"]["open_box"]["pfm_cfm"]["1"]
+    markdown = benchmark.render_markdown(results)
+    assert table_rows(markdown, "PointFlowMatch (points, CFM)")[0][1:4] == ["20.0 ± 14.1", "20.0", "15.0"]
+
+    success_png, k_png = benchmark.write_report(results, tmp_path / "RESULTS.md")
+    assert success_png.name == "results_success.png" and k_png.name == "results_k.png"
+    assert success_png.stat().st_size > 1000 and k_png.stat().st_size > 1000
+    assert "![success per task](results_success.png)" in (tmp_path / "RESULTS.md").read_text()
+
+
+def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):
+    run_dir = tmp_path / "runs"
+    run_dir.mkdir()
+    with pytest.raises(SystemExit, match="--resume"):
+        benchmark.main(["--budget", "ci", "--output-dir", str(run_dir)])
+    with pytest.raises(SystemExit, match="not a pfm-benchmark run"):
+        benchmark.main(["--budget", "ci", "--resume", "--output-dir", str(run_dir)])
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    (run_dir / "benchmark.json").write_text(json.dumps(settings))
+    with pytest.raises(SystemExit, match="different budget"):
+        benchmark.main(["--budget", "ci", "--resume", "--steps", "7", "--output-dir", str(run_dir)])
+    assert sorted(p.name for p in run_dir.iterdir()) == ["benchmark.json"]
+
+
+@pytest.mark.slow
+def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
+    results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
+    command = [
+        console_script("pfm-benchmark"), "--budget", "ci", "--methods", "pfm_cfm", "diffusion_images",
+        "--ks", "1", "2", "--results", str(results_md), "--output-dir", str(runs),
+    ]  # fmt: skip
+    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, f"pfm-benchmark failed:\n{result.stdout[-6000:]}\n{result.stderr[-6000:]}"
+
+    markdown = results_md.read_text()
+    assert "CI-budget smoke run" in markdown
+    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM)")
+    (diffusion,) = table_rows(markdown, "Diffusion Policy")
+    for row in (cfm, diffusion):
+        assert 0.0 <= float(row[1]) <= 100.0  # close_door, one seed: no spread
+    assert len(table_rows(markdown, "CFM success (%), ours")[0]) == 3  # k = 1, 2
+    for png in ("results_success.png", "results_k.png"):
+        assert (results_md.parent / png).stat().st_size > 1000
+    # Every method trained on the one recorded dataset, with its image for the diffusion policy.
+    info = json.loads((runs / "close_door" / "data" / "meta" / "info.json").read_text())
+    assert {"observation.pointcloud", "observation.images.front", "observation.state"} <= set(
+        info["features"]
+    )
+    commands = [line.split()[0] for line in markdown.splitlines() if line.startswith(("pfm-", "lerobot-"))]
+    assert commands.count("lerobot-train") == 2 and commands.count("lerobot-eval") == 4  # cfm: default, 1, 2
+    saved = json.loads((runs / "results.json").read_text())["runs"]["close_door"]
+    assert set(saved["pfm_cfm"]["0"]["k"]) == {"1", "2"}
+    assert saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
+    assert all(saved[m]["0"]["main"]["latency_ms"] > 0 for m in ("pfm_cfm", "diffusion_images"))
+
+    # Continued with --resume: every finished run is re-used, nothing is trained again.
+    again = subprocess.run([*command, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "training (" not in again.stdout and "re-using the checkpoint" in again.stdout

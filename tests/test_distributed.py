@@ -1,0 +1,101 @@
+"""Multi-process training: `accelerate launch` of lerobot-train with two CPU processes (DDP over gloo).
+
+The same command trains on GPUs with `--num_processes=<GPUs>` and on several machines with
+`--num_machines`, `--machine_rank` and `--main_process_ip` (see README, "Distributed training").
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+import safetensors.torch
+import torch
+
+import lerobot_pointflowmatch  # noqa: F401  (registers the policy type)
+from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
+from lerobot_pointflowmatch.scripts.quickstart import console_script
+
+pytestmark = pytest.mark.slow
+
+
+def accelerate_train(args: list[str], cwd: Path) -> str:
+    command = [
+        console_script("accelerate"),
+        "launch",
+        # accelerate's multi-process launcher (torchrun); with no GPU each process runs on the CPU.
+        "--multi_gpu",
+        "--num_processes=2",
+        "--num_machines=1",
+        "--mixed_precision=no",
+        "--dynamo_backend=no",
+        console_script("lerobot-train"),
+        *args,
+    ]
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    log = result.stdout + result.stderr
+    assert result.returncode == 0, f"accelerate launch failed:\n{log[-6000:]}"
+    return log
+
+
+def weights(model_dir: Path) -> dict[str, torch.Tensor]:
+    return safetensors.torch.load_file(model_dir / "model.safetensors")
+
+
+def test_two_processes_train_checkpoint_and_resume(tmp_path):
+    root = tmp_path / "reach"
+    write_synthetic_dataset(root, num_episodes=4, n_points=64, seed=0)
+    out = tmp_path / "run"
+    log = accelerate_train(
+        [
+            "--policy.type=pointflowmatch",
+            "--dataset.repo_id=local/pfm_synthetic_reach",
+            f"--dataset.root={root}",
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false",
+            "--policy.horizon=8",
+            "--policy.pointnet_norm=batch",  # BatchNorm buffers are broadcast by DDP each step
+            "--steps=12",
+            "--batch_size=4",
+            "--save_freq=6",
+            "--log_freq=6",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            f"--output_dir={out}",
+        ],
+        cwd=tmp_path,
+    )
+    assert re.search(r"Effective batch size: 4 x 2 = 8", log), "did not run two processes"
+    checkpoints = out / "checkpoints"
+    first = weights(checkpoints / "000012" / "pretrained_model")
+    assert int(first["ema_num_updates"]) == 12  # EMA updated once per optimizer step, not per process
+
+    log = accelerate_train(
+        [
+            "--resume=true",
+            f"--config_path={checkpoints / 'last' / 'pretrained_model' / 'train_config.json'}",
+            "--steps=18",
+        ],
+        cwd=tmp_path,
+    )
+    assert "Effective batch size: 4 x 2 = 8" in log
+    resumed = weights(checkpoints / "000018" / "pretrained_model")
+    assert int(resumed["ema_num_updates"]) == 18
+    assert resumed.keys() == first.keys()
+    changed = [k for k in first if first[k].is_floating_point() and not torch.equal(first[k], resumed[k])]
+    assert len(changed) > len(first) // 2  # training went on from the checkpoint
+
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_pointflowmatch import PointFlowMatchPolicy
+
+    model_dir = checkpoints / "000018" / "pretrained_model"
+    policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
+    obs = {"observation.state": torch.zeros(10), "observation.pointcloud": torch.rand(64, 3) * 0.3}
+    action = post(policy.select_action(pre(obs)))
+    assert action.shape == (1, 10) and bool(torch.isfinite(action).all())
