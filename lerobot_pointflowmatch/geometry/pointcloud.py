@@ -268,13 +268,17 @@ def _farthest_point_order(xyz: Tensor, valid: Tensor, num_points: int) -> Tensor
     b, n, _ = xyz.shape
     k = min(num_points, n)
     chosen = torch.zeros(b, k, dtype=torch.long, device=xyz.device)
-    distance = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype)
-    distance = distance.masked_fill(~valid, -1.0)
+    # Coordinates as three contiguous (B, N) planes: summing squares over a leading dim of 3
+    # is a few elementwise passes, where a sum over a trailing dim of 3 is slow on the CPU.
+    coords = torch.where(valid, xyz.permute(2, 0, 1), 0.0).contiguous()  # (3, B, N), no NaN
+    # Invalid points start at -1 and stay there (squared distances are >= 0), so argmax
+    # never picks them while a valid point is left.
+    distance = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype).masked_fill_(~valid, -1.0)
     current = torch.argmax(valid.to(torch.int8), dim=-1)  # first valid point
     rows = torch.arange(b, device=xyz.device)
     for i in range(k):
         chosen[:, i] = current
-        step = ((xyz - xyz[rows, current][:, None, :]) ** 2).sum(dim=-1)
-        distance = torch.where(valid, torch.minimum(distance, step), distance)
+        offset = coords - coords[:, rows, current][..., None]
+        torch.minimum(distance, (offset * offset).sum(0), out=distance)
         current = torch.argmax(distance, dim=-1)
     return chosen

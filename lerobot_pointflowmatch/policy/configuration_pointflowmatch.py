@@ -39,7 +39,9 @@ class PointFlowMatchConfig(PreTrainedConfig):
         n_obs_steps: frames of (state, cloud) history given to the policy (paper: 2).
         horizon: future actions predicted per inference (paper: 32). Must be divisible by
             ``2 ** (len(down_dims) - 1)`` because the U-Net halves the sequence per level.
-        n_action_steps: actions executed before predicting again (paper: 1, receding horizon).
+        n_action_steps: actions executed before predicting again (paper: 1, receding horizon;
+            CPU preset: 8, half the chunk, which gives consistent motion: on the main job
+            100 % success against 48 % with 1, see README "Measured").
         frame_stride: dataset frames between consecutive observations and actions. The paper
             subsamples 20 Hz demos by 3 (``frame_stride=3``); run the environment at
             ``dataset_fps / frame_stride`` so that one control step spans one stride.
@@ -116,7 +118,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
 
     n_obs_steps: int = 2
     horizon: int = 16
-    n_action_steps: int = 1
+    n_action_steps: int = 8
     frame_stride: int = 1
 
     pointcloud_key: str = OBS_POINTCLOUD

@@ -803,8 +803,8 @@ def render_markdown(
         "it, and one call is `policy.reset()` + pre-processor + `select_action` + post-processor, so the "
         "queue is empty and the whole chunk is predicted (encoding plus k integration or denoising "
         f"steps); median of the budget's repeats after a warm-up, {s['threads']} torch thread(s). "
-        "PointFlowMatch executes one action per call; LeRobot's diffusion executes `n_action_steps` "
-        "actions per call.",
+        "Both PointFlowMatch and LeRobot's diffusion then execute `n_action_steps` actions from that "
+        "chunk before the next prediction (see the per-run table).",
         "- A run's success is lerobot-eval's `pc_success` from its `eval_info.json`.",
         "",
         "## Commands",
