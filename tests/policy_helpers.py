@@ -7,6 +7,10 @@ dataset, so the model tests stay fast.
 
 from __future__ import annotations
 
+import os
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -14,6 +18,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
 from lerobot_pointflowmatch import make_pointflowmatch_pre_post_processors as make_processors
 from lerobot_pointflowmatch.data.synthetic import synthetic_episode
+from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 N_POINTS = 128
 
@@ -105,3 +110,21 @@ def build(config: PointFlowMatchConfig, samples: dict[str, torch.Tensor]):
     policy = PointFlowMatchPolicy(config)
     pre, post = make_processors(config, stats_of(samples))
     return policy, pre, post
+
+
+def run_cli(
+    command: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float | None = None
+) -> subprocess.CompletedProcess:
+    """Run a console script of this environment offline (``command[0]`` is its name); fail
+    the test with the tail of its output when it exits non-zero."""
+    full_env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"} | (env or {})
+    result = subprocess.run(
+        [console_script(command[0]), *command[1:]],
+        cwd=cwd,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert result.returncode == 0, f"{command[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
+    return result

@@ -6,14 +6,13 @@ The same command trains on GPUs with `--num_processes=<GPUs>` and on several mac
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
 from pathlib import Path
 
 import pytest
 import safetensors.torch
 import torch
+from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type)
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
@@ -24,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 def accelerate_train(args: list[str], cwd: Path) -> str:
     command = [
-        console_script("accelerate"),
+        "accelerate",
         "launch",
         # accelerate's multi-process launcher (torchrun); with no GPU each process runs on the CPU.
         "--multi_gpu",
@@ -35,11 +34,8 @@ def accelerate_train(args: list[str], cwd: Path) -> str:
         console_script("lerobot-train"),
         *args,
     ]
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
-    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
-    log = result.stdout + result.stderr
-    assert result.returncode == 0, f"accelerate launch failed:\n{log[-6000:]}"
-    return log
+    result = run_cli(command, cwd, env={"OMP_NUM_THREADS": "1"}, timeout=900)
+    return result.stdout + result.stderr
 
 
 def weights(model_dir: Path) -> dict[str, torch.Tensor]:

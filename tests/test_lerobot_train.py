@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import pytest
 import torch
+from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
-from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
@@ -27,12 +26,7 @@ def dataset_root(tmp_path_factory) -> Path:
 
 
 def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    result = subprocess.run(
-        [console_script("lerobot-train"), *args], cwd=cwd, env=env, capture_output=True, text=True
-    )
-    assert result.returncode == 0, f"lerobot-train failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
-    return result
+    return run_cli(["lerobot-train", *args], cwd)
 
 
 @pytest.mark.parametrize("objective", ["cfm", "cfm_so3", "ddim"])

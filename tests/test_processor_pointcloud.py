@@ -13,6 +13,7 @@ import open3d as o3d  # part of the test set-up (the package's `open3d` extra)
 import pytest
 import torch
 from lerobot.processor import PolicyProcessorPipeline
+from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the steps)
 from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
@@ -502,7 +503,6 @@ def test_the_pipeline_runs_on_the_gpu_and_matches_the_cpu():
 @pytest.mark.slow
 def test_lerobot_train_takes_the_processing_flags_and_saves_them(tmp_path: Path):
     from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
-    from lerobot_pointflowmatch.scripts.quickstart import console_script
 
     root = tmp_path / "reach"
     write_synthetic_dataset(root, num_episodes=2, n_points=64, seed=0)
@@ -526,11 +526,7 @@ def test_lerobot_train_takes_the_processing_flags_and_saves_them(tmp_path: Path)
         "--wandb.enable=false",
         f"--output_dir={out}",
     ]
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    result = subprocess.run(
-        [console_script("lerobot-train"), *args], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
-    assert result.returncode == 0, result.stderr[-4000:]
+    run_cli(["lerobot-train", *args], tmp_path)
     model = out / "checkpoints" / "000004" / "pretrained_model"
     config = json.loads((model / "config.json").read_text())
     assert config["cloud"]["num_points"] == 48 and config["cloud"]["voxel_size"] == 0.005

@@ -14,8 +14,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
-
-OBS_POINTCLOUD = "observation.pointcloud"
+from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 
 @EnvConfig.register_subclass("panda_pointcloud")

@@ -18,8 +18,7 @@ from lerobot_pointflowmatch.flows.schedules import SCHEDULES
 from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import NORMS
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
-
-OBS_POINTCLOUD = "observation.pointcloud"
+from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 
 @PreTrainedConfig.register_subclass("pointflowmatch")

@@ -27,9 +27,7 @@ from lerobot.processor.core import EnvTransition, TransitionKey
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry import pointcloud as pc
-
-OBS_POINTCLOUD = "observation.pointcloud"
-
+from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 # --------------------------------------------------------------------------- helpers
 

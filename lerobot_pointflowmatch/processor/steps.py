@@ -14,6 +14,8 @@ from lerobot_pointflowmatch.geometry.pointcloud import finite_points
 from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, orthonormalize_rot6d
 from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
+OBS_POINTCLOUD = "observation.pointcloud"  # the policy's default cloud key (datasets store it there)
+
 
 @ProcessorStepRegistry.register(name="pointflowmatch_pointcloud_input")
 @dataclass
@@ -41,7 +43,7 @@ class PointCloudInputStep(ObservationProcessorStep):
         allow_missing_points: treat points with non-finite coordinates as missing.
     """
 
-    pointcloud_key: str = "observation.pointcloud"
+    pointcloud_key: str = OBS_POINTCLOUD
     point_dim: int = 3
     source_keys: tuple[str, ...] = ("observation.environment_state",)
     allow_missing_points: bool = False
