@@ -76,6 +76,7 @@ def test_markdown_table_from_a_results_dict(tmp_path):
     assert diffusion[-1] == "18.7"
     assert table_rows(markdown, "points + DDIM")[0][-1] == "68.0"
     assert table_rows(markdown, "points + CFM on SO(3)")[0][-1] == "67.4"
+    assert table_rows(markdown, "Random actions")[0][-1] == "–"  # chance level: no paper number
     # The k table: ours beside the paper's at the same k.
     assert table_rows(markdown, "CFM success (%), ours")[0][1:] == ["10.0 ± 0.0", "20.0 ± 0.0", "40.0 ± 0.0"]
     assert table_rows(markdown, "CFM success (%), paper")[0][1:] == ["36.8", "61.9", "66.0"]
@@ -120,8 +121,9 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
     env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
     command = [
-        console_script("pfm-benchmark"), "--budget", "ci", "--methods", "pfm_cfm", "diffusion_images",
-        "--ks", "1", "2", "--results", str(results_md), "--output-dir", str(runs),
+        console_script("pfm-benchmark"), "--budget", "ci",
+        "--methods", "pfm_cfm", "diffusion_images", "random_actions", "--ks", "1", "2",
+        "--results", str(results_md), "--output-dir", str(runs),
     ]  # fmt: skip
     result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert result.returncode == 0, f"pfm-benchmark failed:\n{result.stdout[-6000:]}\n{result.stderr[-6000:]}"
@@ -145,9 +147,25 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     saved = json.loads((runs / "results.json").read_text())["runs"]["close_door"]
     assert set(saved["pfm_cfm"]["0"]["k"]) == {"1", "2"}
     assert saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
+    chance = saved["random_actions"]["0"]["main"]  # no training, no lerobot-eval: its own rollouts
+    assert chance["n_episodes"] == 2 and chance["success"] in (0.0, 50.0, 100.0)
     assert all(saved[m]["0"]["main"]["latency_ms"] > 0 for m in ("pfm_cfm", "diffusion_images"))
 
     # Continued with --resume: every finished run is re-used, nothing is trained again.
     again = subprocess.run([*command, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert "training (" not in again.stdout and "re-using the checkpoint" in again.stdout
+
+
+def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
+    run_dir, results_md = tmp_path / "runs", tmp_path / "RESULTS.md"
+    with pytest.raises(SystemExit, match="--report-only needs --resume"):
+        benchmark.main(["--budget", "ci", "--report-only", "--output-dir", str(run_dir)])
+    run_dir.mkdir()
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    (run_dir / "benchmark.json").write_text(json.dumps(settings))
+    args = ["--budget", "ci", "--resume", "--report-only", "--output-dir", str(run_dir)]
+    benchmark.main([*args, "--results", str(results_md)])
+    markdown = results_md.read_text()
+    assert "## Not run yet" in markdown and "close_door/record" in markdown
+    assert not (run_dir / "close_door" / "data").exists()  # nothing was recorded or trained

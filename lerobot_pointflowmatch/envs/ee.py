@@ -74,6 +74,14 @@ def orthonormalize_rot6d(rot6d: np.ndarray) -> np.ndarray:
     return matrix_to_rot6d(rot6d_to_matrix(rot6d))
 
 
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) rotation drawn uniformly from SO(3) (Haar measure: QR of a Gaussian matrix with the
+    signs of R's diagonal moved into Q, then a reflection flipped to a rotation)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
 def make_ee_vector(pos: np.ndarray, rot: np.ndarray, open_fraction: np.ndarray | float) -> np.ndarray:
     """Assemble 10-D vectors.
 

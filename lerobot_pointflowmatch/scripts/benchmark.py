@@ -69,6 +69,7 @@ class Method:
     objective: str | None = None  # PointFlowMatch's --policy.objective
     k_sweep: bool = False  # evaluate at every --ks too
     images: bool = False  # reads the RGB image instead of the cloud
+    chance: bool = False  # no policy: random actions (see random_action_success)
 
 
 METHODS: dict[str, Method] = {
@@ -80,6 +81,7 @@ METHODS: dict[str, Method] = {
         Method(
             "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
         ),
+        Method("random_actions", "Random actions (chance level, no training)", "none", chance=True),
     )
 }
 
@@ -227,6 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--results", type=Path, default=Path("docs/RESULTS.md"), help="the report to write")
     parser.add_argument(
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
+    )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="with --resume: write the report from the finished runs of --output-dir, run nothing",
     )
     return parser
 
@@ -448,6 +455,54 @@ def measure_latency(
     }
 
 
+# ----------------------------------------------------------------------------- chance level
+def random_action_success(settings: dict, task: str, data_dir: Path, seed: int) -> dict:
+    """Chance level: lerobot-eval's episodes driven by a new random action every tick.
+
+    Episode i starts from ``reset(seed=eval_seed + i)``, as in lerobot-eval. Each tick's action
+    takes xyz uniformly from the box the demos' actions span, a uniformly random rotation
+    and a random gripper opening; the episode succeeds if the task's success rule holds
+    at any tick within the time limit (lerobot-eval counts success the same way). Only the
+    physics runs: nothing is rendered after the reset.
+    """
+    import numpy as np
+
+    import lerobot_pointflowmatch  # noqa: F401  (registers the env)
+    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
+    from lerobot_pointflowmatch.envs.ee import random_rotation
+    from lerobot_pointflowmatch.envs.registration import make_panda_env
+
+    stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
+    low, high = np.asarray(stats["min"], dtype=np.float64), np.asarray(stats["max"], dtype=np.float64)
+    env_config = PandaPointCloudEnvConfig(task=task, num_points=settings["points"])
+    env = make_panda_env(task, **env_config.gym_kwargs)
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    try:
+        sim = env.unwrapped.sim
+        limit = settings["episode_length"] or sim.task.info.max_episode_steps
+        successes = 0
+        for episode in range(settings["eval_episodes"]):
+            env.reset(seed=settings["eval_seed"] + episode)
+            for _ in range(limit):
+                action = rng.uniform(low, high)
+                rotation = random_rotation(rng)
+                action[3:9] = np.concatenate([rotation[:, 0], rotation[:, 1]])
+                action[9] = rng.uniform()
+                sim.step(action)
+                if sim.is_success():
+                    successes += 1
+                    break
+    finally:
+        env.close()
+    return {
+        "success": 100.0 * successes / settings["eval_episodes"],
+        "n_episodes": settings["eval_episodes"],
+        "eval_seconds": time.perf_counter() - start,
+        "latency_ms": math.nan,
+    }
+
+
 # ----------------------------------------------------------------------------- runs
 def move_aside(path: Path) -> None:
     """An unfinished sub-run: keep it, under another name, for inspection."""
@@ -486,8 +541,9 @@ def record_progress(line: str) -> str | None:
 
 
 class Benchmark:
-    def __init__(self, settings: dict, run_dir: Path):
-        self.settings, self.run_dir = settings, run_dir
+    def __init__(self, settings: dict, run_dir: Path, report_only: bool = False):
+        self.settings, self.run_dir, self.report_only = settings, run_dir, report_only
+        self.missing: list[str] = []  # with report_only: the runs not finished
         self.commands: list[str] = []
         self.failures: list[str] = []
         path = run_dir / "results.json"
@@ -505,6 +561,9 @@ class Benchmark:
                 self.commands.append(previous)
             seconds = log.parent / f"{log.stem}.seconds"
             return float(seconds.read_text()) if seconds.exists() else math.nan
+        if self.report_only:
+            self.missing.append(str(log.parent / log.stem))
+            return None
         try:
             return run_logged(command, log, self.settings, show, self.commands)
         except SystemExit as error:
@@ -515,7 +574,7 @@ class Benchmark:
     def record(self, task: str) -> Path | None:
         data_dir = self.run_dir / task / "data"
         done = data_dir / "meta" / "info.json"
-        if data_dir.exists() and not done.exists():
+        if data_dir.exists() and not done.exists() and not self.report_only:
             move_aside(data_dir)
         if not done.exists():
             step(
@@ -535,10 +594,13 @@ class Benchmark:
         entry = (
             self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
         )
+        if method.chance:
+            self.run_chance(task, seed, data_dir, sub, entry)
+            return
         train_dir = sub / "train"
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         done = checkpoint / "train_config.json"
-        if train_dir.exists() and not done.exists():
+        if train_dir.exists() and not done.exists() and not self.report_only:
             move_aside(train_dir)
         where = f"{task} / {method.name} / seed {seed}"
         step(
@@ -555,7 +617,7 @@ class Benchmark:
             name = "eval" if k is None else f"eval_k{k}"
             eval_dir = sub / name
             info_path = eval_dir / "eval_info.json"
-            if eval_dir.exists() and not info_path.exists():
+            if eval_dir.exists() and not info_path.exists() and not self.report_only:
                 move_aside(eval_dir)
             label = "default k" if k is None else f"k = {k}"
             step(
@@ -590,6 +652,19 @@ class Benchmark:
             else:
                 entry.setdefault("k", {})[str(k)] = result
             self.save()
+
+    def run_chance(self, task: str, seed: int, data_dir: Path, sub: Path, entry: dict) -> None:
+        path = sub / "random_actions.json"
+        where = f"{task} / random actions / seed {seed}"
+        if not path.exists() and self.report_only:
+            self.missing.append(str(path))
+            return
+        if not path.exists():
+            step(f"{where}: {self.settings['eval_episodes']} episodes of random actions (chance level)")
+            path.write_text(json.dumps(random_action_success(self.settings, task, data_dir, seed), indent=1))
+        entry["main"] = json.loads(path.read_text())
+        step(f"    {where}: success {entry['main']['success']:.0f}% of {entry['main']['n_episodes']}")
+        self.save()
 
 
 def machine_info(device: str) -> dict:
@@ -643,6 +718,10 @@ def cell(stats: tuple[float, float, int] | None, digits: int = 1) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
 
 
+def number(value: float | None, digits: int) -> str:
+    return "–" if value is None or math.isnan(value) else f"{value:.{digits}f}"
+
+
 def success_stats(results: dict, task: str, method: str) -> tuple[float, float, int] | None:
     seeds = results["runs"].get(task, {}).get(method, {})
     return mean_std([r["main"]["success"] for r in seeds.values() if "main" in r])
@@ -684,7 +763,8 @@ def render_markdown(
         ]
     lines += [
         f"Generated by `{results['invocation']}` on {results['date']} "
-        f"({results.get('total_minutes', math.nan):.1f} min). Every method trains on the same demos with "
+        f"({results.get('total_minutes', math.nan):.1f} min; its CLIs, re-used runs included, took "
+        f"{results.get('cli_minutes', math.nan):.0f} min). Every method trains on the same demos with "
         "the same budget and is evaluated on the same episodes, whose seeds the demos never used.",
         "",
         "## Machine",
@@ -787,12 +867,21 @@ def render_markdown(
                     k_shown = f"default ({r.get('num_inference_steps')})" if k == "default" else k
                     lines.append(
                         f"| {t} | {m} | {seed} | {k_shown} | {r['success']:.0f} | {r['n_episodes']} | "
-                        f"{r['latency_ms']:.1f} | {entry.get('train_seconds', math.nan):.0f} | "
-                        f"{r.get('eval_seconds', math.nan):.0f} |"
+                        f"{number(r['latency_ms'], 1)} | {number(entry.get('train_seconds'), 0)} | "
+                        f"{number(r.get('eval_seconds'), 0)} |"
                     )
     lines += ["", "</details>", ""]
     if results.get("failures"):
         lines += ["## Failures", ""] + [f"- {f}" for f in results["failures"]] + [""]
+    if results.get("missing"):
+        lines += [
+            "## Not run yet",
+            "",
+            f"{len(results['missing'])} run(s) of this budget had not finished when the report was written "
+            "(`--report-only`); their cells are missing above. `--resume` runs them:",
+            "",
+        ]
+        lines += [f"- `{m}`" for m in results["missing"]] + [""]
     if results.get("skipped"):
         lines += ["## Skipped", ""] + [f"- {f}" for f in results["skipped"]] + [""]
     lines += [
@@ -806,6 +895,10 @@ def render_markdown(
         "Both PointFlowMatch and LeRobot's diffusion then execute `n_action_steps` actions from that "
         "chunk before the next prediction (see the per-run table).",
         "- A run's success is lerobot-eval's `pc_success` from its `eval_info.json`.",
+        "- Chance level (`random_actions`): the same evaluation episodes driven by a new random action "
+        "every tick (xyz uniform in the box the demos' actions span, a uniformly random rotation, a "
+        "random gripper opening; its seed is the training seed's), counted by the task's own success "
+        "rule. A method is only as good as its margin over this row.",
         "",
         "## Commands",
         "",
@@ -907,6 +1000,8 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     settings = resolve_settings(args)
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    if args.report_only and not (args.resume and args.output_dir):
+        raise SystemExit("--report-only needs --resume and the --output-dir of an existing run.")
     manifest = run_dir / "benchmark.json"
     if run_dir.exists():
         if not args.resume:
@@ -943,7 +1038,7 @@ def main(argv: list[str] | None = None) -> None:
         else:
             methods.append(method)
     start = time.perf_counter()
-    bench = Benchmark(settings, run_dir)
+    bench = Benchmark(settings, run_dir, report_only=args.report_only)
     step(
         f"pfm-benchmark, budget {settings['budget']}: tasks {settings['tasks']}, methods "
         f"{[m.name for m in methods]}, seeds {settings['seeds']}, {settings['steps']} steps, in {run_dir}"
@@ -964,9 +1059,12 @@ def main(argv: list[str] | None = None) -> None:
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,
+        # Every CLI of the run, the re-used ones included (a resumed run's own time is less).
+        cli_minutes=sum(float(p.read_text()) for p in run_dir.rglob("*.seconds")) / 60,
         commands=bench.commands,
         failures=bench.failures,
         skipped=skipped,
+        missing=bench.missing,
     )
     bench.save()
     success_png, k_png = write_report(bench.results, args.results)

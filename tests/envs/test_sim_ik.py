@@ -10,7 +10,7 @@ from _sim import Sim, top_down
 from lerobot_pointflowmatch.envs.controller import PandaController
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
 from lerobot_pointflowmatch.envs.ik import DampedLeastSquaresIK, rotation_angle
-from lerobot_pointflowmatch.envs.panda import HOME_Q, JOINT_LIMITS
+from lerobot_pointflowmatch.envs.panda import HOME_Q, JOINT_LIMITS, JOINT_VELOCITY_LIMITS
 
 _HALF_TURN = np.diag([-1.0, -1.0, 1.0])
 
@@ -112,3 +112,27 @@ def test_half_turn_symmetry_keeps_joint7_in_limits(empty_sim: Sim):
     plain = DampedLeastSquaresIK(m, h, use_symmetry=False)
     plain.solve(pos, top_down(np.radians(170.0)), sim_data=d)
     assert plain.last_result.rot_error > ik.last_result.rot_error
+
+
+@pytest.mark.parametrize("limited", [True, False])
+def test_joint_targets_keep_to_the_rated_speed(empty_sim: Sim, limited: bool):
+    """A far target is approached at Franka's joint speeds, one tick's worth per tick."""
+    m, d, h = empty_sim.model, empty_sim.data, empty_sim.handles
+    limits = JOINT_VELOCITY_LIMITS if limited else None
+    controller = PandaController(m, d, h, control_hz=10.0, joint_velocity_limits=limits)
+    empty_sim.reset()
+    goal = empty_sim.scene.robot_base + [0.55, 0.25, 0.1]
+    far = make_ee_vector(goal, top_down(1.0), 1.0)
+    max_step = JOINT_VELOCITY_LIMITS * 0.1
+    q_before = h.arm_q(d).copy()
+    controller.set_action(far)
+    commanded = d.ctrl[h.arm_act] - q_before
+    if limited:
+        assert (np.abs(commanded) <= max_step + 1e-12).all()
+        assert np.isclose(np.abs(commanded) / max_step, 1.0).any()  # the limit was needed
+    else:
+        assert (np.abs(commanded) > max_step).any()
+    for _ in range(30):  # 3 s: far enough in time for the whole move
+        controller.step(far)
+    reached, _ = h.tcp_pose(d)
+    assert np.linalg.norm(reached - goal) < 1e-3

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from lerobot_pointflowmatch.envs.ee import random_rotation
 from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
@@ -311,6 +312,23 @@ def test_holding_still_does_not_succeed(case_sim: tuple[Case, TaskSim]):
             sim.step(hold)
             assert not sim.is_success()
         assert abs(_joint(sim) - start) < case.still, seed
+
+
+def test_flailing_the_wrist_does_not_succeed(case_sim: tuple[Case, TaskSim]):
+    """A new uniformly random hand orientation every tick at the start position, for a whole
+    episode: without the controller's joint speed limit the whipping hand knocked the door
+    shut in most episodes. Chance must not solve a task."""
+    _, sim = case_sim
+    rng = np.random.default_rng(0)
+    for seed in (0, 1, 2):
+        sim.reset(seed)
+        action = sim.agent_pos().astype(np.float64)
+        for _ in range(sim.task.info.max_episode_steps):
+            rotation = random_rotation(rng)
+            action[3:9] = np.concatenate([rotation[:, 0], rotation[:, 1]])
+            action[9] = rng.uniform()
+            sim.step(action)
+            assert not sim.is_success(), seed
 
 
 # ---------------------------------------------------------------------- expert
