@@ -13,8 +13,9 @@ only ``agent_pos``, ``environment_state``, ``pixels`` and ``robot_state``):
 - ``pixels`` (only with ``image_cameras``): {camera: (H, W, 3) uint8}.
 
 Action: (10,) absolute TCP target (xyz, rot6d, gripper open fraction), reached through
-damped-least-squares IK on the joint position servos; one action per control tick
-(``control_hz``). A non-finite action raises ``ValueError``.
+damped-least-squares IK on the joint position servos at no more than Franka's rated
+joint speeds; one action per control tick (``control_hz``). A non-finite action raises
+``ValueError``.
 
 Episode: ``reset(seed=...)`` draws the object's pose from the seed (same seed, same scene,
 same first observation); ``terminated`` on success, ``truncated`` by gymnasium's time limit
