@@ -165,7 +165,9 @@ def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
     settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
     (run_dir / "benchmark.json").write_text(json.dumps(settings))
     args = ["--budget", "ci", "--resume", "--report-only", "--output-dir", str(run_dir)]
-    benchmark.main([*args, "--results", str(results_md)])
+    benchmark.main([*args, "--results", str(results_md), "--note", "Two jobs shared the CPU."])
     markdown = results_md.read_text()
     assert "## Not run yet" in markdown and "close_door/record" in markdown
+    assert "> Two jobs shared the CPU." in markdown
+    assert f"\npfm-benchmark --budget ci --results {results_md}\n" in markdown  # regenerates it from scratch
     assert not (run_dir / "close_door" / "data").exists()  # nothing was recorded or trained
