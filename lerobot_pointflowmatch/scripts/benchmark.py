@@ -150,8 +150,9 @@ BUDGETS: dict[str, Budget] = {
         diffusion_flags=("--policy.down_dims=[32,64,128]", "--policy.horizon=8", "--policy.n_action_steps=4"),
     ),
     "cpu": Budget(
-        description="what a 2-core CPU runs in roughly 4 to 6 hours (estimated from the measured step "
-        "and episode times: about 25 min per task and seed for the four methods)",
+        description="what a 2-core CPU runs in about 4 to 5 hours (measured: 4 tasks x 2 seeds in "
+        "2.3 h as two processes, one per seed, sharing the 2 cores; about 17 min per task and seed "
+        "for the four methods and the chance level)",
         tasks=TASK_ORDER,
         seeds=(0, 1, 2),
         num_episodes=20,
