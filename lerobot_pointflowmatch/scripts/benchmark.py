@@ -471,9 +471,8 @@ def random_action_success(settings: dict, task: str, data_dir: Path, seed: int) 
     """
     import numpy as np
 
-    import lerobot_pointflowmatch  # noqa: F401  (registers the env)
     from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
-    from lerobot_pointflowmatch.envs.ee import random_rotation
+    from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
     from lerobot_pointflowmatch.envs.registration import make_panda_env
 
     stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
@@ -490,8 +489,7 @@ def random_action_success(settings: dict, task: str, data_dir: Path, seed: int) 
             env.reset(seed=settings["eval_seed"] + episode)
             for _ in range(limit):
                 action = rng.uniform(low, high)
-                rotation = random_rotation(rng)
-                action[3:9] = np.concatenate([rotation[:, 0], rotation[:, 1]])
+                action[3:9] = matrix_to_rot6d(random_rotation(rng))
                 action[9] = rng.uniform()
                 sim.step(action)
                 if sim.is_success():
@@ -660,10 +658,10 @@ class Benchmark:
     def run_chance(self, task: str, seed: int, data_dir: Path, sub: Path, entry: dict) -> None:
         path = sub / "random_actions.json"
         where = f"{task} / random actions / seed {seed}"
-        if not path.exists() and self.report_only:
-            self.missing.append(str(path))
-            return
         if not path.exists():
+            if self.report_only:
+                self.missing.append(str(path))
+                return
             step(f"{where}: {self.settings['eval_episodes']} episodes of random actions (chance level)")
             path.write_text(json.dumps(random_action_success(self.settings, task, data_dir, seed), indent=1))
         entry["main"] = json.loads(path.read_text())

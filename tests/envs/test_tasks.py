@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_pointflowmatch.envs.ee import random_rotation
+from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
 from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
@@ -324,8 +324,7 @@ def test_flailing_the_wrist_does_not_succeed(case_sim: tuple[Case, TaskSim]):
         sim.reset(seed)
         action = sim.agent_pos().astype(np.float64)
         for _ in range(sim.task.info.max_episode_steps):
-            rotation = random_rotation(rng)
-            action[3:9] = np.concatenate([rotation[:, 0], rotation[:, 1]])
+            action[3:9] = matrix_to_rot6d(random_rotation(rng))
             action[9] = rng.uniform()
             sim.step(action)
             assert not sim.is_success(), seed
