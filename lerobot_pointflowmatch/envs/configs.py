@@ -14,6 +14,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
+from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 
@@ -35,6 +36,8 @@ class PandaPointCloudEnvConfig(EnvConfig):
     camera_width: int = 128
     num_points: int = 1024
     voxel_size: float | None = None
+    # Metres above the table top below which points are dropped; None keeps the table.
+    table_clearance: float | None = TABLE_CLEARANCE
     use_color: bool = False
     sampling: str = "random"
     image_cameras: tuple[str, ...] = ()
@@ -76,6 +79,7 @@ class PandaPointCloudEnvConfig(EnvConfig):
             "camera_size": (self.camera_height, self.camera_width),
             "num_points": self.num_points,
             "voxel_size": self.voxel_size,
+            "table_clearance": self.table_clearance,
             "use_color": self.use_color,
             "sampling": self.sampling,
             "image_cameras": tuple(self.image_cameras),

@@ -6,10 +6,11 @@ only ``agent_pos``, ``environment_state``, ``pixels`` and ``robot_state``):
 - ``agent_pos`` (10,) float32: TCP xyz, rot6d (first two columns of its rotation matrix),
   gripper open fraction (1 open);
 - ``environment_state`` (num_points, 3 or 6) float32: the point cloud in the world frame,
-  merged from the depth of ``cameras``, cropped to the task's workspace, optionally voxel
-  downsampled, sampled to exactly ``num_points`` (xyz, then rgb in [0, 1] with
-  ``use_color``). LeRobot calls it ``observation.environment_state``; the policy's
-  point-cloud input step maps it to ``observation.pointcloud``;
+  merged from the depth of ``cameras``, cropped to the task's workspace and (by default)
+  to above the table top, optionally voxel downsampled, sampled to exactly ``num_points``
+  (xyz, then rgb in [0, 1] with ``use_color``). LeRobot calls it
+  ``observation.environment_state``; the policy's point-cloud input step maps it to
+  ``observation.pointcloud``;
 - ``pixels`` (only with ``image_cameras``): {camera: (H, W, 3) uint8}.
 
 Action: (10,) absolute TCP target (xyz, rot6d, gripper open fraction), reached through
@@ -35,6 +36,7 @@ from gymnasium import spaces
 from lerobot_pointflowmatch.envs.panda import SceneConfig
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
+from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")
@@ -51,6 +53,8 @@ class PandaPointCloudEnv(gym.Env):
         camera_size: (height, width) of the depth images.
         num_points: points per cloud.
         voxel_size: metres; None skips voxel downsampling.
+        table_clearance: metres; the cloud keeps points more than this above the table top
+            (the crop box's floor is raised to it). None keeps the table.
         use_color: append rgb in [0, 1] to each point.
         sampling: ``random`` (from the env's seeded RNG) or ``fps`` (farthest point).
         image_cameras: cameras returned as RGB ``pixels`` (for image-based baselines).
@@ -68,6 +72,7 @@ class PandaPointCloudEnv(gym.Env):
         camera_size: tuple[int, int] = (128, 128),
         num_points: int = 1024,
         voxel_size: float | None = None,
+        table_clearance: float | None = TABLE_CLEARANCE,
         use_color: bool = False,
         sampling: str = "random",
         image_cameras: Sequence[str] = (),
@@ -83,6 +88,10 @@ class PandaPointCloudEnv(gym.Env):
             raise ValueError(f"num_points must be >= 1, got {num_points}.")
         if not cameras:
             raise ValueError("at least one camera is needed for the point cloud.")
+        if table_clearance is not None and not (table_clearance >= 0 and np.isfinite(table_clearance)):
+            raise ValueError(
+                f"table_clearance must be >= 0 metres (or None to keep the table), got {table_clearance}."
+            )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
         self.sim = TaskSim(task, scene_config, control_hz=control_hz)
@@ -99,8 +108,11 @@ class PandaPointCloudEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": control_hz}
         workspace = self.sim.task.info.workspace
-        self.crop_low = torch.tensor(workspace.low, dtype=torch.float32)
-        self.crop_high = torch.tensor(workspace.high, dtype=torch.float32)
+        crop_low, crop_high = np.array(workspace.low), np.array(workspace.high)
+        if table_clearance is not None:
+            crop_low[2] = max(crop_low[2], self.sim.scene.table_top_z + table_clearance)
+        self.crop_low = torch.tensor(crop_low, dtype=torch.float32)
+        self.crop_high = torch.tensor(crop_high, dtype=torch.float32)
 
         model = self.sim.model
         self._depth_renderer = MultiCameraRenderer(model, self.cameras, *camera_size, rgb=use_color)
@@ -117,7 +129,7 @@ class PandaPointCloudEnv(gym.Env):
         # gripper in [0, 1]; cloud points inside the crop box (colours in [0, 1]).
         ee_low = np.array([-REACH] * 3 + [-1.0] * 6 + [0.0], dtype=np.float32)
         ee_high = np.array([REACH] * 3 + [1.0] * 6 + [1.0], dtype=np.float32)
-        cloud_low, cloud_high = np.array(workspace.low), np.array(workspace.high)
+        cloud_low, cloud_high = crop_low, crop_high
         if use_color:
             cloud_low, cloud_high = np.r_[cloud_low, 0, 0, 0], np.r_[cloud_high, 1, 1, 1]
         observation = {

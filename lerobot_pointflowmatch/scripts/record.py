@@ -25,6 +25,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--camera-size", type=int, nargs=2, default=(128, 128), metavar=("H", "W"))
     parser.add_argument("--points", type=int, default=1024, help="points per cloud")
     parser.add_argument("--voxel-size", type=float, default=None, help="metres; default: no voxel grid")
+    parser.add_argument(
+        "--keep-table",
+        action="store_true",
+        help="keep the table top in the cloud (default: points within 5 mm of it are dropped; "
+        "evaluate with --env.table_clearance=null then)",
+    )
     parser.add_argument("--color", action="store_true", help="store xyz + rgb per point")
     parser.add_argument("--images", nargs="*", default=(), metavar="CAMERA", help="also store RGB images")
     parser.add_argument("--image-size", type=int, nargs=2, default=(128, 128), metavar=("H", "W"))
@@ -38,6 +44,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from lerobot_pointflowmatch.data.record import record_dataset
     from lerobot_pointflowmatch.envs.panda_env import DEFAULT_CAMERAS
+    from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 
     datasets.disable_progress_bars()  # one "Map" bar per saved episode drowns the output
     env_kwargs = {
@@ -45,6 +52,7 @@ def main(argv: list[str] | None = None) -> None:
         "camera_size": tuple(args.camera_size),
         "num_points": args.points,
         "voxel_size": args.voxel_size,
+        "table_clearance": None if args.keep_table else TABLE_CLEARANCE,
         "use_color": args.color,
         "image_cameras": tuple(args.images),
         "image_size": tuple(args.image_size),

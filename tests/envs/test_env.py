@@ -13,6 +13,7 @@ from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
 from lerobot_pointflowmatch.envs.registration import gym_id
 from lerobot_pointflowmatch.envs.rendering import depth_to_world_points
 from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
+from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 TASK = "close_door"
@@ -78,6 +79,23 @@ def test_torch_cloud_matches_the_reference_reprojection(env):
     ours = points[0][valid[0]].numpy()
     assert ours.shape == reference.shape
     np.testing.assert_allclose(ours, reference, atol=2e-5)
+
+
+def test_the_cloud_leaves_out_the_table(env):
+    """By default no point lies on the table top; with ``table_clearance=None`` most do (the
+    table fills the cameras' views), and a bad clearance is refused by name."""
+    top = env.sim.scene.table_top_z
+    obs, _ = env.reset(seed=0)
+    assert obs["environment_state"][:, 2].min() > top + TABLE_CLEARANCE - 1e-6
+    assert env.observation_space["environment_state"].low[:, 2].min() >= top + TABLE_CLEARANCE - 1e-6
+    with_table = PandaPointCloudEnv(TASK, num_points=256, table_clearance=None)
+    try:
+        cloud = with_table.reset(seed=0)[0]["environment_state"]
+        assert (cloud[:, 2] < top + TABLE_CLEARANCE).mean() > 0.5
+    finally:
+        with_table.close()
+    with pytest.raises(ValueError, match="table_clearance"):
+        PandaPointCloudEnv(TASK, num_points=16, table_clearance=-0.01)
 
 
 def test_colour_channels(env):

@@ -33,10 +33,19 @@ from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaSce
 
 @dataclass(frozen=True)
 class Workspace:
-    """Axis-aligned box (world frame) the point cloud is cropped to: (3,) low, (3,) high."""
+    """Axis-aligned box (world frame) the point cloud is cropped to: (3,) low, (3,) high.
+
+    The env also raises the floor to ``TABLE_CLEARANCE`` above the table top (by default).
+    """
 
     low: tuple[float, float, float]
     high: tuple[float, float, float]
+
+
+# The point cloud keeps only points this far above the table top. The table is a fixed plane
+# that says nothing about the task, and it is most of what the cameras see: at 256 points it
+# took 83 % of the unplug_charger cloud, leaving 2 points on the charger.
+TABLE_CLEARANCE = 0.005  # metres
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
