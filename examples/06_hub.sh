@@ -12,8 +12,8 @@
 #       --policy.push_to_hub=true --policy.repo_id=<user>/<name>
 set -euo pipefail
 REPO_ID=${1:?usage: examples/06_hub.sh <user>/<name> [checkpoint dir] [lerobot-eval flags...]}
-CKPT=${2:-outputs/train/close_door/checkpoints/last/pretrained_model}
-TASK=${TASK:-close_door}
+CKPT=${2:-outputs/train/open_drawer/checkpoints/last/pretrained_model}
+TASK=${TASK:-open_drawer}
 POINTS=${POINTS:-256}
 EPISODES=${EPISODES:-10}
 

@@ -52,7 +52,7 @@ def test_quickstart_end_to_end_tiny(tmp_path, capsys):
         ]
     )  # fmt: skip
     out = capsys.readouterr().out
-    assert "close_door: success" in out and "checkpoint:" in out and "videos:" in out
+    assert "open_drawer: success" in out and "checkpoint:" in out and "videos:" in out
     result = json.loads((run / "result.json").read_text())
     assert result["eval_episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0 and result["demos"] == 2
     model = run / "train" / "checkpoints" / "last" / "pretrained_model"

@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Any --policy.<field>=<value> is passed on to lerobot-train, "
         "e.g. --policy.down_dims=[64,128,256].",
     )
-    parser.add_argument("--task", default="close_door", help="simulated task (see pfm-record --help)")
+    parser.add_argument("--task", default="open_drawer", help="simulated task (see pfm-record --help)")
     parser.add_argument("--output-dir", type=Path, default=None, help="default: outputs/quickstart/<time>")
     parser.add_argument("--num-episodes", type=int, default=50, help="expert demos to record")
     parser.add_argument("--points", type=int, default=256, help="points per cloud")
