@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from lerobot_pointflowmatch.scripts import benchmark
+from lerobot_pointflowmatch.scripts import benchmark, quickstart
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 TASKS = ["close_door", "open_box"]
@@ -100,6 +100,25 @@ def test_markdown_table_from_a_results_dict(tmp_path):
     assert success_png.name == "results_success.png" and k_png.name == "results_k.png"
     assert success_png.stat().st_size > 1000 and k_png.stat().st_size > 1000
     assert "![success per task](results_success.png)" in (tmp_path / "RESULTS.md").read_text()
+
+
+def test_cpu_long_budget_is_the_main_jobs():
+    """cpu_long trains every method as the README's main job trains PointFlowMatch (where it
+    reaches 100 %), and otherwise matches the cpu preset."""
+    main_job = quickstart.build_parser().parse_args([])
+    long, cpu = benchmark.BUDGETS["cpu_long"], benchmark.BUDGETS["cpu"]
+    assert (long.num_episodes, long.steps, long.batch_size, long.points) == (
+        main_job.num_episodes,
+        main_job.steps,
+        main_job.batch_size,
+        main_job.points,
+    )
+    assert (long.eval_episodes, long.ks, long.diffusion_flags) == (
+        cpu.eval_episodes,
+        cpu.ks,
+        cpu.diffusion_flags,
+    )
+    assert len(long.seeds) >= 2  # a spread over training seeds
 
 
 def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):

@@ -29,7 +29,7 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 
@@ -195,6 +195,20 @@ BUDGETS: dict[str, Budget] = {
         diffusion_flags=("--policy.crop_shape=[84,84]",),
     ),
 }
+
+
+# The main job's budget for every method; otherwise the cpu preset.
+BUDGETS["cpu_long"] = replace(
+    BUDGETS["cpu"],
+    description="the main job's budget (50 demos, 1000 steps at batch 32), where PointFlowMatch "
+    "reaches 100 % on open_drawer and close_door; for a 2-core CPU over a night (estimated from "
+    "the main job and bench_policy.py: about 40 min per task and seed for the four methods, so "
+    "about 5.5 h for 4 tasks x 2 seeds; --resume continues an interrupted run)",
+    seeds=(0, 1),
+    num_episodes=50,
+    steps=1000,
+    batch_size=32,
+)
 
 
 # ----------------------------------------------------------------------------- arguments
