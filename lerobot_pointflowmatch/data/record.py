@@ -5,7 +5,8 @@ policy is evaluated in, so the training clouds and the evaluation clouds come fr
 path. Each frame stores ``observation.state`` (the measured 10-D end-effector state),
 ``observation.pointcloud`` (N, 3 or 6), ``action`` (the expert's 10-D target for that tick)
 and, with ``image_cameras``, ``observation.images.<camera>`` RGB images. Only successful
-episodes are kept.
+episodes are kept. ``meta/pfm_recording.json`` records the environment's settings (see
+:mod:`~lerobot_pointflowmatch.data.recording_settings`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lerobot_pointflowmatch.data.recording_settings import resolve_env_settings, write_recording_settings
 from lerobot_pointflowmatch.data.synthetic import dataset_features
 
 
@@ -81,6 +83,7 @@ def record_dataset(
         if not overwrite:
             raise FileExistsError(f"{root} already exists; pass overwrite=True (--overwrite) to replace it.")
         shutil.rmtree(root)
+    settings = resolve_env_settings(task, env_kwargs)
     env = PandaPointCloudEnv(task, **(env_kwargs or {}))
     features = dataset_features(env.num_points, point_dim=6 if env.use_color else 3)
     height, width = _image_size(env)
@@ -122,6 +125,8 @@ def record_dataset(
         bar.close()
         dataset.finalize()
         env.close()
+        # Beside the data (also when stopped early), so evaluation can rebuild the same clouds.
+        write_recording_settings(root, settings, seed=seed, episodes=kept, attempts=tried)
     if kept < num_episodes:
         raise RuntimeError(
             f"only {kept} of {tried} expert episodes of {task} succeeded (wanted {num_episodes}); the "

@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> None:
     import datasets
 
     from lerobot_pointflowmatch.data.record import record_dataset
+    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags, read_recording_settings
 
     datasets.disable_progress_bars()  # one "Map" bar per saved episode drowns the output
     repo_id = f"local/pfm_{args.task}"
@@ -169,9 +170,7 @@ def main(argv: list[str] | None = None) -> None:
             f"--policy.path={checkpoint}",
             "--policy.device=cpu",
             *k,
-            "--env.type=panda_pointcloud",
-            f"--env.task={args.task}",
-            f"--env.num_points={args.points}",
+            *eval_env_flags(read_recording_settings(data_dir)["env"], images=False),
             f"--eval.n_episodes={args.eval_episodes}",
             "--eval.batch_size=1",
             f"--seed={EVAL_SEED + args.seed}",

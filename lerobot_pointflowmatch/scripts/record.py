@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from lerobot_pointflowmatch.envs.tasks import TASKS
+from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,8 +29,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--keep-table",
         action="store_true",
-        help="keep the table top in the cloud (default: points within 5 mm of it are dropped; "
-        "evaluate with --env.table_clearance=null then)",
+        help=f"keep the table top in the cloud (default: points within {TABLE_CLEARANCE * 1000:g} mm of "
+        "it are dropped; evaluate with --env.table_clearance=null then)",
+    )
+    parser.add_argument(
+        "--sampling", choices=("random", "fps"), default="random", help="how the cloud is cut to --points"
     )
     parser.add_argument("--color", action="store_true", help="store xyz + rgb per point")
     parser.add_argument("--images", nargs="*", default=(), metavar="CAMERA", help="also store RGB images")
@@ -43,8 +47,8 @@ def main(argv: list[str] | None = None) -> None:
     import datasets
 
     from lerobot_pointflowmatch.data.record import record_dataset
+    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags, read_recording_settings
     from lerobot_pointflowmatch.envs.panda_env import DEFAULT_CAMERAS
-    from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
 
     datasets.disable_progress_bars()  # one "Map" bar per saved episode drowns the output
     env_kwargs = {
@@ -54,6 +58,7 @@ def main(argv: list[str] | None = None) -> None:
         "voxel_size": args.voxel_size,
         "table_clearance": None if args.keep_table else TABLE_CLEARANCE,
         "use_color": args.color,
+        "sampling": args.sampling,
         "image_cameras": tuple(args.images),
         "image_size": tuple(args.image_size),
     }
@@ -70,6 +75,10 @@ def main(argv: list[str] | None = None) -> None:
     except FileExistsError as error:  # the recorder refuses before touching anything
         raise SystemExit(str(error)) from None
     print(summary)
+    # The evaluation env must make its clouds as these were made (recording_settings.py).
+    flags = eval_env_flags(read_recording_settings(args.root)["env"])
+    print("evaluate a policy trained on it with the same clouds:")
+    print("  lerobot-eval --policy.path=<checkpoint> " + " ".join(flags))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,12 @@ import numpy as np
 import pytest
 
 from lerobot_pointflowmatch.data import record
+from lerobot_pointflowmatch.data.recording_settings import (
+    RECORDING_FILE,
+    eval_env_flags,
+    read_recording_settings,
+    resolve_env_settings,
+)
 from lerobot_pointflowmatch.scripts import record as record_cli
 
 ENV = {"cameras": ("front",), "num_points": 32}
@@ -69,10 +75,27 @@ def test_rollout_frames_pair_each_observation_with_the_action_taken(tmp_path):
         env.close()
 
 
+def parse_env_flags(flags: list[str]):
+    """What lerobot-eval's draccus makes of ``--env.*`` flags (the type flag picks the class)."""
+    import draccus
+
+    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
+
+    assert flags[0] == "--env.type=panda_pointcloud"
+    return draccus.parse(PandaPointCloudEnvConfig, args=["--" + f.removeprefix("--env.") for f in flags[1:]])
+
+
 def test_record_with_images_and_colour(tmp_path):
     root = tmp_path / "with_images"
-    env = {"cameras": ("front",), "num_points": 16, "use_color": True, "image_cameras": ("front", "wrist")}
-    record.record_dataset(root, "close_door", 1, env_kwargs=env, progress=False)
+    env = {
+        "cameras": ("front",),
+        "num_points": 16,
+        "use_color": True,
+        "image_cameras": ("front", "wrist"),
+        "table_clearance": None,
+        "sampling": "fps",
+    }
+    record.record_dataset(root, "close_door", 1, seed=3, env_kwargs=env, progress=False)
     features = json.loads((root / "meta" / "info.json").read_text())["features"]
     assert features["observation.pointcloud"]["shape"] == [16, 6]
     for camera in ("front", "wrist"):
@@ -83,3 +106,72 @@ def test_record_with_images_and_colour(tmp_path):
     frame = LeRobotDataset("local/pfm_close_door", root=root)[0]
     assert frame["observation.images.wrist"].shape == (3, 128, 128)  # LeRobot's channel-first
     assert frame["observation.images.front"].float().std() > 0.01  # a real image, not a blank
+    saved = read_recording_settings(root)["env"]
+    assert saved["use_color"] and saved["image_cameras"] == ["front", "wrist"]
+    assert saved["table_clearance"] is None and saved["sampling"] == "fps" and saved["num_points"] == 16
+
+
+def test_the_recording_settings_rebuild_the_same_env_in_lerobot_eval(tmp_path):
+    """meta/pfm_recording.json -> --env.* flags -> the env config lerobot-eval builds: same clouds."""
+    env = {"cameras": ("front",), "num_points": 16, "voxel_size": 0.01, "camera_size": (64, 48)}
+    record.record_dataset(tmp_path / "d", "close_door", 1, seed=3, env_kwargs=env, progress=False)
+    saved = read_recording_settings(tmp_path / "d")
+    assert (saved["seed"], saved["episodes"], saved["attempts"]) == (3, 1, 1)
+    assert saved["env"] == resolve_env_settings("close_door", env) and saved["env"]["task"] == "close_door"
+    assert saved["env"]["table_clearance"] > 0 and saved["env"]["voxel_size"] == 0.01
+
+    for images in (True, False):
+        rebuilt = parse_env_flags(eval_env_flags(saved["env"], images=images))
+        assert rebuilt.task == "close_door"
+        expected = {k: v for k, v in saved["env"].items() if k != "task"}
+        if not images:
+            expected["image_cameras"] = []
+        kwargs = {k: list(v) if isinstance(v, tuple) else v for k, v in rebuilt.gym_kwargs.items()}
+        assert {k: kwargs[k] for k in expected} == expected
+
+    # Non-defaults survive too: no table, fps sampling, colour, images, another control rate.
+    other = resolve_env_settings(
+        "open_box",
+        {
+            "table_clearance": None,
+            "sampling": "fps",
+            "use_color": True,
+            "image_cameras": ("wrist",),
+            "control_hz": 5,
+        },
+    )
+    rebuilt = parse_env_flags(eval_env_flags(other)).gym_kwargs
+    assert rebuilt["table_clearance"] is None and rebuilt["sampling"] == "fps" and rebuilt["use_color"]
+    assert rebuilt["image_cameras"] == ("wrist",) and rebuilt["control_hz"] == 5.0
+
+
+def test_recording_settings_errors_name_the_problem(tmp_path):
+    assert read_recording_settings(tmp_path) is None  # not recorded by pfm-record: nothing to match
+    (tmp_path / "meta").mkdir()
+    (tmp_path / RECORDING_FILE).write_text("{not json")
+    with pytest.raises(ValueError, match="pfm_recording.json is not valid JSON"):
+        read_recording_settings(tmp_path)
+    (tmp_path / RECORDING_FILE).write_text('{"seed": 0}')
+    with pytest.raises(ValueError, match="no 'env' settings"):
+        read_recording_settings(tmp_path)
+    settings = resolve_env_settings("close_door")
+    with pytest.raises(ValueError, match=r"no --env.\* flag for the recording setting\(s\) \['new_knob'\]"):
+        eval_env_flags(settings | {"new_knob": 1})
+    with pytest.raises(ValueError, match="control_hz 7.5"):
+        eval_env_flags(settings | {"control_hz": 7.5})
+    with pytest.raises(TypeError):  # a typo in an env argument is not silently recorded
+        resolve_env_settings("close_door", {"num_point": 16})
+
+
+def test_pfm_record_prints_the_matching_lerobot_eval_flags(tmp_path, capsys):
+    root = tmp_path / "cli"
+    args = ["--task", "close_door", "--num-episodes", "1", "--root", str(root), "--points", "16"]
+    record_cli.main([*args, "--cameras", "front", "--keep-table", "--sampling", "fps"])
+    out = capsys.readouterr().out
+    assert "kept 1/1" in out
+    line = next(line for line in out.splitlines() if "lerobot-eval" in line)
+    flags = [f for f in line.split() if f.startswith("--env.")]
+    rebuilt = parse_env_flags(flags).gym_kwargs
+    assert rebuilt["num_points"] == 16 and rebuilt["cameras"] == ("front",)
+    assert rebuilt["table_clearance"] is None and rebuilt["sampling"] == "fps"
+    assert read_recording_settings(root)["env"]["table_clearance"] is None

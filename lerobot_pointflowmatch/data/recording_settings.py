@@ -1,0 +1,101 @@
+"""How a recorded dataset's clouds were made, saved beside it so evaluation can make them alike.
+
+``pfm-record`` writes ``meta/pfm_recording.json``: the task, the seed and every
+:class:`~lerobot_pointflowmatch.envs.panda_env.PandaPointCloudEnv` setting that shapes an
+observation (cameras, resolution, points, voxel grid, table clearance, colour, sampling,
+images). :func:`eval_env_flags` turns it into the ``lerobot-eval --env.*`` flags that rebuild
+that environment. Why: a cloud made differently at evaluation time (the table kept, other
+cameras, a voxel grid) is a distribution shift no policy reports; it just fails.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+from pathlib import Path
+from typing import Any
+
+RECORDING_FILE = Path("meta") / "pfm_recording.json"
+
+# PandaPointCloudEnv arguments that do not change what an observation looks like.
+_NOT_OBSERVATION = ("render_mode", "scene_config")
+
+
+def resolve_env_settings(task: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every observation-shaping argument of ``PandaPointCloudEnv(task, **env_kwargs)``, defaults filled.
+
+    Tuples become lists, so the result is what JSON gives back.
+    """
+    from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
+
+    bound = inspect.signature(PandaPointCloudEnv).bind(task, **(env_kwargs or {}))
+    bound.apply_defaults()
+    settings = {k: v for k, v in bound.arguments.items() if k not in _NOT_OBSERVATION}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in settings.items()}
+
+
+def write_recording_settings(root: str | Path, settings: dict[str, Any], **extra: Any) -> Path:
+    """Write ``settings`` (from :func:`resolve_env_settings`) and ``extra`` to ``root/meta``."""
+    from lerobot_pointflowmatch import __version__
+
+    path = Path(root) / RECORDING_FILE
+    record = {"env": settings, **extra, "package_version": __version__}
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return path
+
+
+def read_recording_settings(root: str | Path) -> dict[str, Any] | None:
+    """The recording file of the dataset at ``root``; None when it has none (not made by pfm-record)."""
+    path = Path(root) / RECORDING_FILE
+    if not path.exists():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON ({error}).") from None
+    if not isinstance(record, dict) or not isinstance(record.get("env"), dict) or "task" not in record["env"]:
+        raise ValueError(f"{path} has no 'env' settings with a 'task'; it was not written by pfm-record.")
+    return record
+
+
+def _flag_value(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(str(v) for v in value) + "]"
+    return str(value)
+
+
+def eval_env_flags(settings: dict[str, Any], images: bool = True) -> list[str]:
+    """``lerobot-eval`` flags (``--env.type=panda_pointcloud`` and ``--env.*``) that rebuild a recording's env.
+
+    Args:
+        settings: the ``env`` entry of :func:`read_recording_settings` (or :func:`resolve_env_settings`).
+        images: also ask for the recorded RGB images (an image-based policy needs them; a
+            point-cloud policy does not, and rendering them costs time).
+    """
+    s = dict(settings)
+    control_hz = float(s.pop("control_hz"))
+    if not control_hz.is_integer():  # PandaPointCloudEnvConfig.fps is an int
+        raise ValueError(f"control_hz {control_hz} has no --env.fps equivalent (an integer).")
+    camera_height, camera_width = s.pop("camera_size")
+    image_height, image_width = s.pop("image_size")
+    image_cameras = s.pop("image_cameras")
+    if not images:
+        image_cameras = []
+    flags = {
+        "type": "panda_pointcloud",
+        "task": s.pop("task"),
+        "fps": int(control_hz),
+        "cameras": s.pop("cameras"),
+        "camera_height": camera_height,
+        "camera_width": camera_width,
+        **{k: s.pop(k) for k in ("num_points", "voxel_size", "table_clearance", "use_color", "sampling")},
+    }
+    if image_cameras:
+        flags |= {"image_cameras": image_cameras, "image_height": image_height, "image_width": image_width}
+    if s:  # a new env argument nobody mapped: fail here rather than evaluate on a different cloud
+        raise ValueError(f"no --env.* flag for the recording setting(s) {sorted(s)}.")
+    return [f"--env.{key}={_flag_value(value)}" for key, value in flags.items()]
