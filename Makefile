@@ -42,6 +42,7 @@ test-fast: setup
 bench: setup
 	$(BIN)/python benchmarks/bench_policy.py
 	$(BIN)/python benchmarks/bench_pointcloud.py
+	$(BIN)/python benchmarks/bench_dataset.py
 
 lint: setup
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

@@ -2,10 +2,13 @@
 
 Importing this package registers the ``pointflowmatch`` policy type and its processor
 steps with LeRobot, the ``panda_pointcloud`` environment config, and the gymnasium ids
-``lerobot_pointflowmatch/Panda<Task>-v0`` (MuJoCo loads only when an env is made).
+``lerobot_pointflowmatch/Panda<Task>-v0`` (MuJoCo loads only when an env is made). With
+``PFM_FAST_DATASET=1`` it also speeds up LeRobotDataset's multi-frame queries
+(:mod:`lerobot_pointflowmatch.data.column_queries`).
 """
 
 from lerobot_pointflowmatch import processor  # noqa: F401  (registers processor steps)
+from lerobot_pointflowmatch.data.column_queries import enable_from_environment
 from lerobot_pointflowmatch.envs import configs as _env_configs  # noqa: F401  (registers panda_pointcloud)
 from lerobot_pointflowmatch.envs import registration as _env_registration  # noqa: F401  (gym ids)
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
@@ -13,5 +16,7 @@ from lerobot_pointflowmatch.policy.modeling_pointflowmatch import PointFlowMatch
 from lerobot_pointflowmatch.policy.processor_pointflowmatch import make_pointflowmatch_pre_post_processors
 
 __version__ = "0.1.0"
+
+enable_from_environment()  # PFM_FAST_DATASET=1: faster LeRobotDataset chunk queries (column_queries.py)
 
 __all__ = ["PointFlowMatchConfig", "PointFlowMatchPolicy", "make_pointflowmatch_pre_post_processors"]

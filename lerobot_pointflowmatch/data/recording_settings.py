@@ -69,7 +69,7 @@ def _flag_value(value: Any) -> str:
 
 
 def eval_env_flags(settings: dict[str, Any], images: bool = True) -> list[str]:
-    """``lerobot-eval`` flags (``--env.type=panda_pointcloud`` and ``--env.*``) that rebuild a recording's env.
+    """The ``lerobot-eval`` flags (``--env.type=panda_pointcloud``, ``--env.*``) of a recording's env.
 
     Args:
         settings: the ``env`` entry of :func:`read_recording_settings` (or :func:`resolve_env_settings`).

@@ -35,6 +35,7 @@ from pathlib import Path
 
 from lerobot_pointflowmatch.scripts.quickstart import (
     EVAL_SEED,
+    cli_env,
     console_script,
     eval_progress,
     run_streaming,
@@ -527,21 +528,12 @@ def move_aside(path: Path) -> None:
     step(f"    moved the unfinished {path} aside to {target.name}")
 
 
-def cli_env(settings: dict) -> dict:
-    return os.environ | {
-        "HF_HUB_OFFLINE": "1",
-        "WANDB_MODE": "disabled",
-        "PYTHONUNBUFFERED": "1",
-        "OMP_NUM_THREADS": str(settings["threads"]),
-    }
-
-
 def run_logged(command: list[str], log: Path, settings: dict, show, commands: list[str]) -> float:
     """Run a CLI (output to ``log``), note its command; returns its seconds."""
     commands.append(shown(command))
     (log.parent / f"{log.stem}.command.txt").write_text(shown(command) + "\n")
     start = time.perf_counter()
-    run_streaming(command, log, cli_env(settings), show)
+    run_streaming(command, log, cli_env(settings["threads"]), show)
     seconds = time.perf_counter() - start
     (log.parent / f"{log.stem}.seconds").write_text(f"{seconds:.1f}\n")
     return seconds

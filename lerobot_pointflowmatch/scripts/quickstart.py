@@ -67,6 +67,21 @@ def step(message: str) -> None:
     print(f"[{datetime.now():%H:%M:%S}] {message}", flush=True)
 
 
+def cli_env(threads: int) -> dict[str, str]:
+    """The environment of the LeRobot CLIs we run: offline, unbuffered, ``threads`` torch threads."""
+    # Faster chunk queries, same samples (data/column_queries.py); PFM_FAST_DATASET=0 turns it off.
+    return (
+        {"PFM_FAST_DATASET": "1"}
+        | dict(os.environ)
+        | {
+            "HF_HUB_OFFLINE": "1",
+            "WANDB_MODE": "disabled",
+            "PYTHONUNBUFFERED": "1",
+            "OMP_NUM_THREADS": str(threads),
+        }
+    )
+
+
 def run_streaming(command: list[str], log_path: Path, env: dict, show) -> None:
     """Run ``command``, write all its output to ``log_path``, print the lines ``show`` picks."""
     with open(log_path, "w") as log:
@@ -110,12 +125,7 @@ def main(argv: list[str] | None = None) -> None:
     run_dir.mkdir(parents=True)
     data_dir, train_dir, eval_dir = run_dir / "data", run_dir / "train", run_dir / "eval"
     total_start = time.perf_counter()
-    env = os.environ | {
-        "HF_HUB_OFFLINE": "1",
-        "WANDB_MODE": "disabled",
-        "PYTHONUNBUFFERED": "1",
-        "OMP_NUM_THREADS": str(args.train_threads),
-    }
+    env = cli_env(args.train_threads)
 
     step(
         f"1/3 recording {args.num_episodes} expert demos of {args.task} ({args.points} points) to {data_dir}"

@@ -1,0 +1,99 @@
+"""Milliseconds per LeRobotDataset sample with PointFlowMatch's chunk queries, LeRobot's own
+query against PFM_FAST_DATASET's column queries (lerobot_pointflowmatch/data/column_queries.py).
+
+    python benchmarks/bench_dataset.py [--task open_drawer] [--episodes 5] [--points 256 1024]
+
+Records small datasets in the simulator (with and without the 96 px front image the
+benchmark's image baseline reads), then reads the same samples both ways, alternating the
+two so machine noise hits both alike, on one thread (a data-loader worker). Prints the
+median over repeats and the ratio.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe render threads; must precede GL init
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import torch  # noqa: E402
+
+from lerobot_pointflowmatch.data import column_queries  # noqa: E402
+from lerobot_pointflowmatch.data.record import record_dataset  # noqa: E402
+from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig  # noqa: E402
+
+
+def delta_timestamps(config: PointFlowMatchConfig, fps: float, keys: list[str]) -> dict[str, list[float]]:
+    """What lerobot-train asks the dataset for with this policy config."""
+    out = {key: [i / fps for i in config.observation_delta_indices] for key in keys}
+    out["action"] = [i / fps for i in config.action_delta_indices]
+    return out
+
+
+def ms_per_sample(dataset, picks: list[int]) -> float:
+    start = time.perf_counter()
+    for i in picks:
+        dataset[i]
+    return (time.perf_counter() - start) / len(picks) * 1000
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="open_drawer")
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--points", type=int, nargs="+", default=[256, 1024])
+    parser.add_argument("--samples", type=int, default=64, help="samples per timing")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    import datasets
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    datasets.disable_progress_bars()
+
+    config = PointFlowMatchConfig()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for points in args.points:
+            for images in ((), ("front",)):
+                root = Path(tmp) / f"{points}_{len(images)}"
+                env = {"num_points": points, "image_cameras": images, "image_size": (96, 96)}
+                record_dataset(root, args.task, args.episodes, env_kwargs=env, progress=False)
+                keys = ["observation.state", "observation.pointcloud"] + [
+                    f"observation.images.{c}" for c in images
+                ]
+                dataset = LeRobotDataset(
+                    f"local/pfm_{args.task}", root=root, delta_timestamps=delta_timestamps(config, 10, keys)
+                )
+                step = max(1, len(dataset) // args.samples)
+                picks = list(range(0, len(dataset), step))[: args.samples]
+                times = {"lerobot": [], "columns": []}
+                for _ in range(args.repeats):
+                    for mode in times:
+                        if mode == "columns":
+                            column_queries.enable_column_queries()
+                        times[mode].append(ms_per_sample(dataset, picks))
+                        column_queries.disable_column_queries()
+                lerobot_ms, columns_ms = (statistics.median(times[m]) for m in ("lerobot", "columns"))
+                rows.append((points, "front 96 px" if images else "none", lerobot_ms, columns_ms))
+
+    print(
+        f"\nLeRobotDataset samples, {args.task}, horizon {config.horizon}, one thread, "
+        f"median of {args.repeats}"
+    )
+    print(f"| points | images | LeRobot 0.4.4 (ms) | {column_queries.ENV_VAR}=1 (ms) | speed-up |")
+    print("|---:|---|---:|---:|---:|")
+    for points, images, lerobot_ms, columns_ms in rows:
+        print(
+            f"| {points} | {images} | {lerobot_ms:.1f} | {columns_ms:.1f} | {lerobot_ms / columns_ms:.1f}x |"
+        )
+
+
+if __name__ == "__main__":
+    main()
