@@ -50,6 +50,7 @@ def fake_results() -> dict:
         "invocation": "pfm-benchmark --budget cpu",
         "date": "2026-01-01 00:00",
         "total_minutes": 12.0,
+        "run_commits": {"abc1234": 30, "unknown": 2},
         "commands": ["pfm-record --task close_door ...", "lerobot-train --policy.type=pointflowmatch ..."],
         "failures": [],
         "skipped": [],
@@ -135,6 +136,22 @@ def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):
     assert sorted(p.name for p in run_dir.iterdir()) == ["benchmark.json"]
 
 
+def test_each_training_records_the_commit_that_made_it(tmp_path):
+    """A resumed run can span code changes: the report lists which commit trained what."""
+    for name, commit in (("a", "abc1234\n"), ("b", "abc1234\n"), ("c", None), ("d", "def5678+changes\n")):
+        run = tmp_path / "close_door" / "pfm_cfm" / name
+        run.mkdir(parents=True)
+        (run / "train.seconds").write_text("1.0\n")
+        if commit:
+            (run / "train.commit").write_text(commit)
+    (tmp_path / "close_door" / "pfm_cfm" / "a" / "eval.commit").write_text("zzz\n")  # not a training
+    assert benchmark.run_commits(tmp_path) == {"abc1234": 2, "unknown": 1, "def5678+changes": 1}
+    assert (benchmark.code_commit() or "").split("+")[0].isalnum()  # this checkout's, when in git
+
+    markdown = benchmark.render_markdown(fake_results())
+    assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
+
+
 @pytest.mark.slow
 def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
@@ -163,6 +180,8 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     )
     commands = [line.split()[0] for line in markdown.splitlines() if line.startswith(("pfm-", "lerobot-"))]
     assert commands.count("lerobot-train") == 2 and commands.count("lerobot-eval") == 4  # cfm: default, 1, 2
+    commit = (runs / "close_door" / "pfm_cfm" / "seed0" / "train.commit").read_text().strip()
+    assert commit == (benchmark.code_commit() or "unknown") and f"{commit} (2)" in markdown
     saved = json.loads((runs / "results.json").read_text())["runs"]["close_door"]
     assert set(saved["pfm_cfm"]["0"]["k"]) == {"1", "2"}
     assert saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2

@@ -20,6 +20,7 @@ run is continued with ``--resume``; unfinished ones are moved aside, never delet
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -29,6 +30,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
@@ -536,6 +538,8 @@ def run_logged(command: list[str], log: Path, settings: dict, show, commands: li
     run_streaming(command, log, cli_env(settings["threads"]), show)
     seconds = time.perf_counter() - start
     (log.parent / f"{log.stem}.seconds").write_text(f"{seconds:.1f}\n")
+    # Runs of one --output-dir may span code changes (--resume): the report lists the commits.
+    (log.parent / f"{log.stem}.commit").write_text(f"{code_commit() or 'unknown'}\n")
     return seconds
 
 
@@ -675,6 +679,36 @@ class Benchmark:
         self.save()
 
 
+@functools.cache
+def code_commit() -> str | None:
+    """The package's git commit, ``+changes`` when its files differ from it; None outside git."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=here, check=True
+        ).stdout.strip()
+        changed = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+            capture_output=True,
+            text=True,
+            cwd=here.parent,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return commit + ("+changes" if changed else "")
+
+
+def run_commits(run_dir: Path) -> Counter:
+    """How many trainings of ``run_dir`` each commit made (``unknown``: runs from before this record)."""
+    trainings = [p.parent for p in run_dir.rglob("train.seconds")]
+    commits = (
+        (d / "train.commit").read_text().strip() if (d / "train.commit").exists() else "unknown"
+        for d in trainings
+    )
+    return Counter(commits)
+
+
 def machine_info(device: str) -> dict:
     import lerobot
     import torch
@@ -688,16 +722,6 @@ def machine_info(device: str) -> dict:
     except OSError:
         pass
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).resolve().parent,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),
@@ -707,7 +731,7 @@ def machine_info(device: str) -> dict:
         "torch": torch.__version__,
         "lerobot": getattr(lerobot, "__version__", "?"),
         "platform": platform.platform(),
-        "commit": commit,
+        "commit": code_commit(),
     }
 
 
@@ -785,7 +809,12 @@ def render_markdown(
         f"| GPU | {machine['gpu'] or 'none'} (device `{machine['device']}`) |",
         f"| software | Python {machine['python']}, torch {machine['torch']}, lerobot {machine['lerobot']} |",
         f"| platform | {machine['platform']} |",
-        f"| commit | {machine.get('commit') or '?'} |",
+        f"| commit | {machine.get('commit') or '?'} (this report) |",
+        *(
+            [f"| trainings made at | {', '.join(f'{c} ({n})' for c, n in results['run_commits'].items())} |"]
+            if results.get("run_commits")
+            else []
+        ),
         "",
         "## Budget",
         "",
@@ -1079,6 +1108,7 @@ def main(argv: list[str] | None = None) -> None:
     bench.results.update(
         settings=settings,
         machine=machine_info(settings["device"]),
+        run_commits=dict(run_commits(run_dir)),
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,
