@@ -204,9 +204,10 @@ BUDGETS: dict[str, Budget] = {
 BUDGETS["cpu_long"] = replace(
     BUDGETS["cpu"],
     description="the main job's budget (50 demos, 1000 steps at batch 32), where PointFlowMatch "
-    "reaches 100 % on open_drawer and close_door; for a 2-core CPU over a night (estimated from "
-    "the main job and bench_policy.py: about 40 min per task and seed for the four methods, so "
-    "about 5.5 h for 4 tasks x 2 seeds; --resume continues an interrupted run)",
+    "reaches 100 % on open_drawer and close_door; for a 2-core CPU over an evening (measured with "
+    "PFM_FAST_DATASET: about 50 min per task as two processes, one per seed, sharing the 2 cores, "
+    "31 of them LeRobot's diffusion; so about 3.5 h for 4 tasks x 2 seeds; --resume continues an "
+    "interrupted run)",
     seeds=(0, 1),
     num_episodes=50,
     steps=1000,
