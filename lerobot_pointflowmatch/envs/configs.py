@@ -14,7 +14,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
-from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
+from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 

@@ -11,8 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lerobot_pointflowmatch.envs.tasks import TASKS
-from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
+from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE, TASKS
 
 
 def build_parser() -> argparse.ArgumentParser:

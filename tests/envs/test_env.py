@@ -156,3 +156,19 @@ def test_unreachable_target_moves_toward_it_without_crashing(env):
     moved = obs["agent_pos"][:3]
     assert np.isfinite(obs["agent_pos"]).all() and np.isfinite(obs["environment_state"]).all()
     assert moved[0] > start[0] + 0.1  # went as far as it could in that direction
+
+
+def test_importing_the_plugin_and_pfm_records_parser_does_not_load_mujoco():
+    """The package docstring's promise: MuJoCo loads only when an env is made (a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, lerobot_policy_pointflowmatch\n"
+        "from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig\n"
+        "from lerobot_pointflowmatch.scripts import record\n"
+        "record.build_parser(); PandaPointCloudEnvConfig()\n"
+        "print('mujoco' in sys.modules)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip().splitlines()[-1] == "False"

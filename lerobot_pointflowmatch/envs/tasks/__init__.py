@@ -9,6 +9,12 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from lerobot_pointflowmatch.envs.tasks.base import Task
 
+# The point cloud keeps only points this far above the table top. The table is a fixed plane
+# that says nothing about the task, and it is most of what the cameras see: at 256 points it
+# took 83 % of the unplug_charger cloud, leaving 2 points on the charger. Kept here, not in
+# base.py, so the env config and pfm-record can read it without loading MuJoCo.
+TABLE_CLEARANCE = 0.005  # metres
+
 TASKS: dict[str, str] = {
     "open_drawer": "lerobot_pointflowmatch.envs.tasks.open_drawer:OpenDrawer",
     "unplug_charger": "lerobot_pointflowmatch.envs.tasks.unplug_charger:UnplugCharger",

@@ -29,6 +29,7 @@ import torch
 
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
 from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -40,12 +41,6 @@ class Workspace:
 
     low: tuple[float, float, float]
     high: tuple[float, float, float]
-
-
-# The point cloud keeps only points this far above the table top. The table is a fixed plane
-# that says nothing about the task, and it is most of what the cameras see: at 256 points it
-# took 83 % of the unplug_charger cloud, leaving 2 points on the charger.
-TABLE_CLEARANCE = 0.005  # metres
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
