@@ -29,13 +29,6 @@ from lerobot_pointflowmatch.data.record import record_dataset  # noqa: E402
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig  # noqa: E402
 
 
-def delta_timestamps(config: PointFlowMatchConfig, fps: float, keys: list[str]) -> dict[str, list[float]]:
-    """What lerobot-train asks the dataset for with this policy config."""
-    out = {key: [i / fps for i in config.observation_delta_indices] for key in keys}
-    out["action"] = [i / fps for i in config.action_delta_indices]
-    return out
-
-
 def ms_per_sample(dataset, picks: list[int]) -> float:
     start = time.perf_counter()
     for i in picks:
@@ -53,7 +46,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     import datasets
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 
     datasets.disable_progress_bars()
 
@@ -65,12 +59,10 @@ def main() -> None:
                 root = Path(tmp) / f"{points}_{len(images)}"
                 env = {"num_points": points, "image_cameras": images, "image_size": (96, 96)}
                 record_dataset(root, args.task, args.episodes, env_kwargs=env, progress=False)
-                keys = ["observation.state", "observation.pointcloud"] + [
-                    f"observation.images.{c}" for c in images
-                ]
-                dataset = LeRobotDataset(
-                    f"local/pfm_{args.task}", root=root, delta_timestamps=delta_timestamps(config, 10, keys)
-                )
+                repo_id = f"local/pfm_{args.task}"
+                # What lerobot-train asks the dataset for with this policy config.
+                deltas = resolve_delta_timestamps(config, LeRobotDatasetMetadata(repo_id, root=root))
+                dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)
                 step = max(1, len(dataset) // args.samples)
                 picks = list(range(0, len(dataset), step))[: args.samples]
                 times = {"lerobot": [], "columns": []}
