@@ -209,3 +209,39 @@ def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
     assert "> Two jobs shared the CPU." in markdown
     assert f"\npfm-benchmark --budget ci --results {results_md}\n" in markdown  # regenerates it from scratch
     assert not (run_dir / "close_door" / "data").exists()  # nothing was recorded or trained
+
+
+def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, capsys):
+    """Demos re-used by --resume may predate a change of this code's defaults: every evaluation
+    (lerobot-eval, latency, chance level) rebuilds the env they were recorded with."""
+    from lerobot_pointflowmatch.data.recording_settings import RECORDING_FILE, write_recording_settings
+
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    bench = benchmark.Benchmark(settings, tmp_path)
+    budget = benchmark.budget_recording(settings, "close_door")
+    assert budget["num_points"] == 64 and budget["cameras"] == ["front"] and budget["image_size"] == [64, 64]
+
+    # No recording file (demos from before pfm-record wrote it): what this code's pfm-record records.
+    data = tmp_path / "data"
+    (data / "meta").mkdir(parents=True)
+    assert bench.demos_recording("close_door", data) == budget
+    assert f"no {RECORDING_FILE}" in capsys.readouterr().out
+
+    # Recorded with the table kept and other cameras: evaluated so, and said.
+    old = budget | {"table_clearance": None, "camera_size": [96, 96]}
+    write_recording_settings(data, old, task="close_door")
+    recording = bench.demos_recording("close_door", data)
+    assert recording == old
+    out = capsys.readouterr().out
+    assert "table_clearance=None (this code: 0.005)" in out and "camera_size=[96, 96]" in out
+
+    checkpoint = tmp_path / "checkpoint"
+    for name, images in (("pfm_cfm", False), ("diffusion_images", True)):
+        method = benchmark.METHODS[name]
+        command = benchmark.eval_command(settings, method, recording, checkpoint, tmp_path / "eval", k=2)
+        assert "--env.table_clearance=null" in command and "--env.camera_height=96" in command
+        assert "--env.episode_length=10" in command and "--policy.num_inference_steps=2" in command
+        assert ("--env.image_cameras=[front]" in command) == images
+    kwargs = benchmark.evaluation_env(recording, images=False)
+    assert kwargs["table_clearance"] is None and kwargs["camera_size"] == (96, 96)
+    assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"

@@ -9,9 +9,10 @@ inference latency is timed in this process (see :func:`measure_latency`). The ta
 (methods x tasks, mean and spread over training seeds, the paper's numbers beside), the k
 table, the machine, the budget and every command go to ``--results``; the plots beside it.
 
+    pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, an evening on 2 cores
     pfm-benchmark --budget ci                      # a smoke run (minutes)
-    pfm-benchmark --budget cpu                     # what a 2-core CPU does in a few hours
-    pfm-benchmark --budget cpu --resume --output-dir outputs/benchmark/<time>   # continue it
+    pfm-benchmark --budget cpu --results docs/RESULTS_cpu.md   # a smaller budget: a few hours
+    pfm-benchmark --resume --output-dir outputs/benchmark/<time>   # continue an interrupted run
 
 Finished sub-runs (a checkpoint, an ``eval_info.json``, a latency file) are re-used when a
 run is continued with ``--resume``; unfinished ones are moved aside, never deleted.
@@ -20,7 +21,6 @@ run is continued with ``--resume``; unfinished ones are moved aside, never delet
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
 import os
@@ -228,7 +228,12 @@ def build_parser() -> argparse.ArgumentParser:
             for name, b in BUDGETS.items()
         ),
     )
-    parser.add_argument("--budget", choices=sorted(BUDGETS), default="cpu", help="preset (default cpu)")
+    parser.add_argument(
+        "--budget",
+        choices=sorted(BUDGETS),
+        default="cpu_long",
+        help="preset (default cpu_long, as docs/RESULTS.md)",
+    )
     parser.add_argument("--tasks", nargs="+", default=None, choices=TASK_ORDER)
     parser.add_argument("--methods", nargs="+", default=None, choices=list(METHODS))
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds")
@@ -360,31 +365,37 @@ def train_command(
     ]
 
 
-def env_flags(settings: dict, task: str, images: bool) -> list[str]:
-    flags = ["--env.type=panda_pointcloud", f"--env.task={task}", f"--env.num_points={settings['points']}"]
-    if settings["cameras"]:
-        flags.append(f"--env.cameras=[{','.join(settings['cameras'])}]")
-    if images:
-        size = settings["image_size"]
-        flags += [
-            f"--env.image_cameras=[{settings['image_camera']}]",
-            f"--env.image_height={size}",
-            f"--env.image_width={size}",
-        ]
-    if settings["episode_length"]:
-        flags.append(f"--env.episode_length={settings['episode_length']}")
-    return flags
+def budget_recording(settings: dict, task: str) -> dict:
+    """The env settings (:func:`resolve_env_settings`) that pfm-record writes for the budget's demos."""
+    from lerobot_pointflowmatch.data.recording_settings import resolve_env_settings
+    from lerobot_pointflowmatch.scripts import record
+
+    args = record.build_parser().parse_args(record_command(settings, task, Path("demos"))[1:])
+    return resolve_env_settings(task, record.env_kwargs(args))
+
+
+def evaluation_env(recording: dict, images: bool) -> dict:
+    """``make_panda_env`` arguments rebuilding a recording's env (``images``: with its RGB images)."""
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in recording.items()}
+    if not images:
+        kwargs["image_cameras"] = ()
+    return kwargs
 
 
 def eval_command(
-    settings: dict, method: Method, task: str, checkpoint: Path, out: Path, k: int | None
+    settings: dict, method: Method, recording: dict, checkpoint: Path, out: Path, k: int | None
 ) -> list[str]:
+    """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were."""
+    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags
+
+    length = settings["episode_length"]
     return [
         console_script("lerobot-eval"),
         f"--policy.path={checkpoint}",
         f"--policy.device={settings['device']}",
         *([f"--policy.num_inference_steps={k}"] if k is not None else []),
-        *env_flags(settings, task, method.images),
+        *eval_env_flags(recording, images=method.images),
+        *([f"--env.episode_length={length}"] if length else []),
         f"--eval.n_episodes={settings['eval_episodes']}",
         "--eval.batch_size=1",
         f"--seed={settings['eval_seed']}",
@@ -399,7 +410,7 @@ def shown(command: list[str]) -> str:
 
 # ----------------------------------------------------------------------------- latency
 def measure_latency(
-    checkpoint: Path, settings: dict, task: str, images: bool, k: int | None, repeats: int
+    checkpoint: Path, settings: dict, recording: dict, images: bool, k: int | None, repeats: int
 ) -> dict:
     """Median wall time of one policy call on a fixed observation, with an empty action queue.
 
@@ -415,7 +426,6 @@ def measure_latency(
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
     import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the env)
-    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
     from lerobot_pointflowmatch.envs.registration import make_panda_env
 
     threads = torch.get_num_threads()
@@ -431,16 +441,7 @@ def measure_latency(
             pretrained_path=str(checkpoint),
             preprocessor_overrides={"device_processor": {"device": settings["device"]}},
         )
-        size = settings["image_size"]
-        env_config = PandaPointCloudEnvConfig(
-            task=task,
-            num_points=settings["points"],
-            image_cameras=(settings["image_camera"],) if images else (),
-            image_height=size,
-            image_width=size,
-            **({"cameras": tuple(settings["cameras"])} if settings["cameras"] else {}),
-        )
-        env = make_panda_env(task, **env_config.gym_kwargs)
+        env = make_panda_env(**evaluation_env(recording, images))
         try:
             obs, _ = env.reset(seed=settings["eval_seed"])
             description = env.unwrapped.task_description
@@ -478,7 +479,7 @@ def measure_latency(
 
 
 # ----------------------------------------------------------------------------- chance level
-def random_action_success(settings: dict, task: str, data_dir: Path, seed: int) -> dict:
+def random_action_success(settings: dict, recording: dict, data_dir: Path, seed: int) -> dict:
     """Chance level: lerobot-eval's episodes driven by a new random action every tick.
 
     Episode i starts from ``reset(seed=eval_seed + i)``, as in lerobot-eval. Each tick's action
@@ -489,14 +490,12 @@ def random_action_success(settings: dict, task: str, data_dir: Path, seed: int) 
     """
     import numpy as np
 
-    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
     from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
     from lerobot_pointflowmatch.envs.registration import make_panda_env
 
     stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
     low, high = np.asarray(stats["min"], dtype=np.float64), np.asarray(stats["max"], dtype=np.float64)
-    env_config = PandaPointCloudEnvConfig(task=task, num_points=settings["points"])
-    env = make_panda_env(task, **env_config.gym_kwargs)
+    env = make_panda_env(**evaluation_env(recording, images=False))
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     try:
@@ -559,6 +558,7 @@ class Benchmark:
         self.missing: list[str] = []  # with report_only: the runs not finished
         self.commands: list[str] = []
         self.failures: list[str] = []
+        self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
         path = run_dir / "results.json"
         self.results = json.loads(path.read_text()) if path.exists() else {}
         self.results.setdefault("runs", {})
@@ -598,7 +598,34 @@ class Benchmark:
         data_dir.parent.mkdir(parents=True, exist_ok=True)
         log = data_dir.parent / "record.log"
         seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
-        return None if seconds is None else data_dir
+        if seconds is None:
+            return None
+        self.recordings[task] = self.demos_recording(task, data_dir)
+        return data_dir
+
+    def demos_recording(self, task: str, data_dir: Path) -> dict:
+        """How the demos' clouds were made: every evaluation of ``task`` makes its clouds alike.
+
+        Demos re-used with ``--resume`` may come from older code whose defaults (table
+        clearance, camera size, ...) differ from this code's: they are evaluated as recorded,
+        and the difference is reported.
+        """
+        from lerobot_pointflowmatch.data.recording_settings import RECORDING_FILE, read_recording_settings
+
+        budget = budget_recording(self.settings, task)
+        record = read_recording_settings(data_dir)
+        if record is None:  # recorded before pfm-record wrote the file
+            step(f"    {data_dir} has no {RECORDING_FILE}: evaluating as this code's pfm-record records")
+            return budget
+        recorded = record["env"]
+        differ = sorted(k for k in set(budget) | set(recorded) if budget.get(k) != recorded.get(k))
+        if differ:
+            step(
+                f"    NOTE: {task}'s demos were recorded with "
+                + ", ".join(f"{k}={recorded.get(k)!r} (this code: {budget.get(k)!r})" for k in differ)
+                + "; evaluating with the clouds they were recorded with"
+            )
+        return recorded
 
     def run_method(self, task: str, method: Method, seed: int, data_dir: Path) -> None:
         settings = self.settings
@@ -616,10 +643,15 @@ class Benchmark:
         if train_dir.exists() and not done.exists() and not self.report_only:
             move_aside(train_dir)
         where = f"{task} / {method.name} / seed {seed}"
+        if done.exists():
+            doing = "re-using the checkpoint"
+        else:
+            doing = "not trained (--report-only)" if self.report_only else "training"
         step(
-            f"{where}: {'re-using the checkpoint' if done.exists() else 'training'} "
-            f"({settings['steps']} steps, batch {settings['batch_size']}; log {sub / 'train.log'})"
+            f"{where}: {doing} ({settings['steps']} steps, batch {settings['batch_size']}; "
+            f"log {sub / 'train.log'})"
         )
+        recording = self.recordings[task]
         command = train_command(settings, method, task, seed, data_dir, train_dir)
         seconds = self.cli(command, sub / "train.log", train_progress, done)
         if seconds is None:
@@ -633,11 +665,15 @@ class Benchmark:
             if eval_dir.exists() and not info_path.exists() and not self.report_only:
                 move_aside(eval_dir)
             label = "default k" if k is None else f"k = {k}"
+            if info_path.exists():
+                doing = "re-using"
+            else:
+                doing = "not evaluated (--report-only)" if self.report_only else "evaluating"
             step(
-                f"{where}: {'re-using' if info_path.exists() else 'evaluating'} ({label}, "
+                f"{where}: {doing} ({label}, "
                 f"{settings['eval_episodes']} episodes; log {sub / (name + '.log')})"
             )
-            command = eval_command(settings, method, task, checkpoint, eval_dir, k)
+            command = eval_command(settings, method, recording, checkpoint, eval_dir, k)
             seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
             if seconds is None:
                 continue
@@ -645,7 +681,7 @@ class Benchmark:
             latency_path = eval_dir / LATENCY_FILE
             if not latency_path.exists():
                 latency = measure_latency(
-                    checkpoint, settings, task, method.images, k, settings["latency_repeats"]
+                    checkpoint, settings, recording, method.images, k, settings["latency_repeats"]
                 )
                 latency_path.write_text(json.dumps(latency, indent=1))
             latency = json.loads(latency_path.read_text())
@@ -674,15 +710,18 @@ class Benchmark:
                 self.missing.append(str(path))
                 return
             step(f"{where}: {self.settings['eval_episodes']} episodes of random actions (chance level)")
-            path.write_text(json.dumps(random_action_success(self.settings, task, data_dir, seed), indent=1))
+            chance = random_action_success(self.settings, self.recordings[task], data_dir, seed)
+            path.write_text(json.dumps(chance, indent=1))
         entry["main"] = json.loads(path.read_text())
         step(f"    {where}: success {entry['main']['success']:.0f}% of {entry['main']['n_episodes']}")
         self.save()
 
 
-@functools.cache
 def code_commit() -> str | None:
-    """The package's git commit, ``+changes`` when its files differ from it; None outside git."""
+    """The package's git commit, ``+changes`` when its files differ from it; None outside git.
+
+    Asked anew for every run, not cached: one benchmark process can outlive a commit.
+    """
     here = Path(__file__).resolve().parent
     try:
         commit = subprocess.run(

@@ -41,16 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    import datasets
-
-    from lerobot_pointflowmatch.data.record import record_dataset
-    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags, read_recording_settings
+def env_kwargs(args: argparse.Namespace) -> dict:
+    """The :class:`PandaPointCloudEnv` arguments that ``args`` (from :func:`build_parser`) record with."""
     from lerobot_pointflowmatch.envs.panda_env import DEFAULT_CAMERAS
 
-    datasets.disable_progress_bars()  # one "Map" bar per saved episode drowns the output
-    env_kwargs = {
+    return {
         "cameras": tuple(args.cameras or DEFAULT_CAMERAS),
         "camera_size": tuple(args.camera_size),
         "num_points": args.points,
@@ -61,6 +56,16 @@ def main(argv: list[str] | None = None) -> None:
         "image_cameras": tuple(args.images),
         "image_size": tuple(args.image_size),
     }
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    import datasets
+
+    from lerobot_pointflowmatch.data.record import record_dataset
+    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags, read_recording_settings
+
+    datasets.disable_progress_bars()  # one "Map" bar per saved episode drowns the output
     try:
         summary = record_dataset(
             args.root,
@@ -68,7 +73,7 @@ def main(argv: list[str] | None = None) -> None:
             args.num_episodes,
             args.repo_id,
             args.seed,
-            env_kwargs,
+            env_kwargs(args),
             overwrite=args.overwrite,
         )
     except FileExistsError as error:  # the recorder refuses before touching anything
