@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from lerobot_pointflowmatch.scripts import benchmark, quickstart
+from lerobot_pointflowmatch.scripts import benchmark, benchmark_budgets, benchmark_report, quickstart
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 TASKS = ["close_door", "open_box"]
@@ -19,7 +19,7 @@ def fake_results() -> dict:
     """Two tasks, two seeds, every method; cfm and ddim with a k sweep 1, 2, 4."""
     runs = {}
     for t, task in enumerate(TASKS):
-        for method in benchmark.METHODS.values():
+        for method in benchmark_budgets.METHODS.values():
             for seed in (0, 1):
                 success = 10.0 * (t + 1) + 20.0 * seed
                 evaluation = {"success": success, "n_episodes": 10, "latency_ms": 5.0, "eval_seconds": 9.0}
@@ -67,7 +67,7 @@ def table_rows(markdown: str, first_cell: str) -> list[list[str]]:
 
 def test_markdown_table_from_a_results_dict(tmp_path):
     results = fake_results()
-    markdown = benchmark.render_markdown(results)
+    markdown = benchmark_report.render_markdown(results)
     (header,) = table_rows(markdown, "method")
     assert header == ["method", "`close_door`", "`open_box`", "mean", "paper (RLBench, 8 tasks)"]
     (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM)")
@@ -94,10 +94,10 @@ def test_markdown_table_from_a_results_dict(tmp_path):
 
     # A missing seed leaves the cell on the other seed and the mean column on complete seeds.
     del results["runs"]["open_box"]["pfm_cfm"]["1"]
-    markdown = benchmark.render_markdown(results)
+    markdown = benchmark_report.render_markdown(results)
     assert table_rows(markdown, "PointFlowMatch (points, CFM)")[0][1:4] == ["20.0 ± 14.1", "20.0", "15.0"]
 
-    success_png, k_png = benchmark.write_report(results, tmp_path / "RESULTS.md")
+    success_png, k_png = benchmark_report.write_report(results, tmp_path / "RESULTS.md")
     assert success_png.name == "results_success.png" and k_png.name == "results_k.png"
     assert success_png.stat().st_size > 1000 and k_png.stat().st_size > 1000
     assert "![success per task](results_success.png)" in (tmp_path / "RESULTS.md").read_text()
@@ -107,7 +107,7 @@ def test_cpu_long_budget_is_the_main_jobs():
     """cpu_long trains every method as the README's main job trains PointFlowMatch (where it
     reaches 100 %), and otherwise matches the cpu preset."""
     main_job = quickstart.build_parser().parse_args([])
-    long, cpu = benchmark.BUDGETS["cpu_long"], benchmark.BUDGETS["cpu"]
+    long, cpu = benchmark_budgets.BUDGETS["cpu_long"], benchmark_budgets.BUDGETS["cpu"]
     assert (long.num_episodes, long.steps, long.batch_size, long.points) == (
         main_job.num_episodes,
         main_job.steps,
@@ -148,7 +148,7 @@ def test_each_training_records_the_commit_that_made_it(tmp_path):
     assert benchmark.run_commits(tmp_path) == {"abc1234": 2, "unknown": 1, "def5678+changes": 1}
     assert (benchmark.code_commit() or "").split("+")[0].isalnum()  # this checkout's, when in git
 
-    markdown = benchmark.render_markdown(fake_results())
+    markdown = benchmark_report.render_markdown(fake_results())
     assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
 
 
@@ -237,7 +237,7 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
 
     checkpoint = tmp_path / "checkpoint"
     for name, images in (("pfm_cfm", False), ("diffusion_images", True)):
-        method = benchmark.METHODS[name]
+        method = benchmark_budgets.METHODS[name]
         command = benchmark.eval_command(settings, method, recording, checkpoint, tmp_path / "eval", k=2)
         assert "--env.table_clearance=null" in command and "--env.camera_height=96" in command
         assert "--env.episode_length=10" in command and "--policy.num_inference_steps=2" in command

@@ -1,0 +1,164 @@
+"""What ``pfm-benchmark`` compares and at what budget: the methods and the budget presets.
+
+Every method trains on a task's one set of recorded demos with the same budget (demos,
+steps, batch, seeds) and is evaluated on the same episodes; a budget's fields are each
+overridable by a ``pfm-benchmark`` flag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+TASK_ORDER = ("open_drawer", "unplug_charger", "close_door", "open_box")
+IMAGE_CAMERA = "front"  # the camera whose RGB image the image-based policy reads
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    label: str
+    policy_type: str
+    objective: str | None = None  # PointFlowMatch's --policy.objective
+    k_sweep: bool = False  # evaluate at every --ks too
+    images: bool = False  # reads the RGB image instead of the cloud
+    chance: bool = False  # no policy: random actions (see random_action_success)
+
+
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method("pfm_cfm", "PointFlowMatch (points, CFM)", "pointflowmatch", "cfm", k_sweep=True),
+        Method("pfm_ddim", "points + DDIM", "pointflowmatch", "ddim", k_sweep=True),
+        Method("pfm_cfm_so3", "points + CFM on SO(3)", "pointflowmatch", "cfm_so3"),
+        Method(
+            "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
+        ),
+        Method("random_actions", "Random actions (chance level, no training)", "none", chance=True),
+    )
+}
+
+# PointFlowMatch's paper preset (configs/paper.json, frame_stride 1 as configs/tasks/*_paper.json:
+# the simulator records at 10 Hz, close to the paper's effective rate).
+PFM_PAPER_FLAGS = [
+    "--policy.horizon=32",
+    "--policy.pointnet_point_dims=[64,128,1024]",
+    "--policy.pointnet_head_dims=[512,256]",
+    "--policy.pointnet_norm=batch",
+    "--policy.down_dims=[256,512,1024]",
+    "--policy.time_embed_dim=256",
+    "--policy.prediction_type=velocity",
+    "--policy.num_inference_steps=50",
+    "--policy.integration_schedule=exponential",
+    "--policy.schedule_decay=4.0",
+    "--policy.time_scale=20.0",
+    "--policy.loss_weight_xyz=10.0",
+    "--policy.loss_weight_rot6d=10.0",
+    "--policy.loss_weight_gripper=1.0",
+    "--policy.optimizer_lr=3e-5",
+    "--policy.optimizer_weight_decay=1e-6",
+    "--policy.scheduler_warmup_steps=5000",
+    "--policy.ema_half_life_steps=1000",
+]
+
+
+@dataclass(frozen=True)
+class Budget:
+    description: str
+    tasks: tuple[str, ...]
+    seeds: tuple[int, ...]
+    num_episodes: int
+    steps: int
+    batch_size: int
+    eval_episodes: int
+    ks: tuple[int, ...]
+    points: int
+    cameras: tuple[str, ...] | None  # the cloud's cameras; None: the simulator's four
+    image_size: int
+    episode_length: int | None  # evaluation time limit in ticks; None: the task's own
+    num_workers: int
+    latency_repeats: int
+    pfm_flags: tuple[str, ...] = ()
+    diffusion_flags: tuple[str, ...] = ()
+
+
+BUDGETS: dict[str, Budget] = {
+    "ci": Budget(
+        description="smoke test of the pipeline: a few training steps, two evaluation episodes of 10 "
+        "ticks; the success rates mean nothing",
+        tasks=("close_door",),
+        seeds=(0,),
+        num_episodes=2,
+        steps=3,
+        batch_size=2,
+        eval_episodes=2,
+        ks=(1, 2),
+        points=64,
+        cameras=("front",),
+        image_size=64,
+        episode_length=10,
+        num_workers=0,
+        latency_repeats=3,
+        pfm_flags=("--policy.horizon=8",),
+        diffusion_flags=("--policy.down_dims=[32,64,128]", "--policy.horizon=8", "--policy.n_action_steps=4"),
+    ),
+    "cpu": Budget(
+        description="what a 2-core CPU runs in about 4 to 5 hours (measured: 4 tasks x 2 seeds in "
+        "2.3 h as two processes, one per seed, sharing the 2 cores; about 17 min per task and seed "
+        "for the four methods and the chance level)",
+        tasks=TASK_ORDER,
+        seeds=(0, 1, 2),
+        num_episodes=20,
+        steps=500,
+        batch_size=16,
+        eval_episodes=10,
+        ks=(1, 2, 4, 8, 16),
+        points=256,
+        cameras=None,
+        image_size=96,
+        episode_length=None,
+        num_workers=1,
+        latency_repeats=20,
+        # The CPU preset (the config defaults); LeRobot's diffusion with the same U-Net widths, a
+        # warm-up that fits 500 steps and Diffusion Policy's 84 px random crop of a 96 px image.
+        diffusion_flags=(
+            "--policy.down_dims=[32,64,128]",
+            "--policy.scheduler_warmup_steps=100",
+            "--policy.crop_shape=[84,84]",
+        ),
+    ),
+    "paper": Budget(
+        description="paper-like: 100 demos, 4096 points, PointFlowMatch's paper preset, batch 128 for "
+        "about 1500 epochs, LeRobot's default diffusion (paper-size U-Net), 100 evaluation episodes; "
+        "for GPUs (--device cuda)",
+        tasks=TASK_ORDER,
+        seeds=(0, 1, 2),
+        num_episodes=100,
+        steps=40_000,
+        batch_size=128,
+        eval_episodes=100,
+        ks=(1, 2, 4, 8, 16),
+        points=4096,
+        cameras=None,
+        image_size=96,
+        episode_length=None,
+        num_workers=8,
+        latency_repeats=50,
+        pfm_flags=tuple(PFM_PAPER_FLAGS),
+        diffusion_flags=("--policy.crop_shape=[84,84]",),
+    ),
+}
+
+
+# The main job's budget for every method; otherwise the cpu preset.
+BUDGETS["cpu_long"] = replace(
+    BUDGETS["cpu"],
+    description="the main job's budget (50 demos, 1000 steps at batch 32), where PointFlowMatch "
+    "reaches 100 % on open_drawer and close_door; for a 2-core CPU over an evening (measured with "
+    "PFM_FAST_DATASET: about 50 min per task as two processes, one per seed, sharing the 2 cores, "
+    "31 of them LeRobot's diffusion; so about 3.5 h for 4 tasks x 2 seeds; --resume continues an "
+    "interrupted run)",
+    seeds=(0, 1),
+    num_episodes=50,
+    steps=1000,
+    batch_size=32,
+)
