@@ -245,3 +245,57 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     kwargs = benchmark.evaluation_env(recording, images=False)
     assert kwargs["table_clearance"] is None and kwargs["camera_size"] == (96, 96)
     assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"
+
+
+def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing_there(tmp_path):
+    """--trainings-from: more evaluation episodes without training again; same training budget only."""
+    source, run_dir, results_md = tmp_path / "source", tmp_path / "eval50", tmp_path / "RESULTS.md"
+    common = ["--budget", "ci", "--methods", "pfm_cfm", "--report-only", "--resume"]
+    with pytest.raises(SystemExit, match="not a pfm-benchmark run"):
+        run_dir.mkdir()
+        (run_dir / "benchmark.json").write_text(
+            json.dumps(benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"])))
+        )
+        benchmark.main([*common, "--output-dir", str(run_dir), "--trainings-from", str(source)])
+    source.mkdir()
+    trained = benchmark.resolve_settings(
+        benchmark.build_parser().parse_args(["--budget", "ci", "--steps", "7"])
+    )
+    (source / "benchmark.json").write_text(json.dumps(trained))
+    with pytest.raises(SystemExit, match=r"another budget \(steps: \[7\] there, \[3\] here\)"):
+        benchmark.main([*common, "--output-dir", str(run_dir), "--trainings-from", str(source)])
+
+    # Same training budget, other evaluation: the run dir is new (its own fingerprint), and the
+    # source's missing demos, then its missing training, are reported, never made.
+    trained["steps"] = 3
+    (source / "benchmark.json").write_text(json.dumps(trained))
+    run_dir = tmp_path / "eval5"
+    run_dir.mkdir()
+    args = ["--budget", "ci", "--methods", "pfm_cfm", "--eval-episodes", "5", "--ks"]
+    settings = benchmark.resolve_settings(
+        benchmark.build_parser().parse_args([*args, "--trainings-from", str(source)])
+    )
+    assert settings["ks"] == [] and settings["eval_episodes"] == 5
+    (run_dir / "benchmark.json").write_text(json.dumps(settings))
+    report_only = [
+        *args,
+        "--resume",
+        "--report-only",
+        "--output-dir",
+        str(run_dir),
+        "--results",
+        str(results_md),
+    ]
+    benchmark.main([*report_only, "--trainings-from", str(source)])
+    assert str(source / "close_door" / "data") in results_md.read_text()
+    (source / "close_door" / "data" / "meta").mkdir(parents=True)
+    (source / "close_door" / "data" / "meta" / "info.json").write_text("{}")
+    before = sorted(p.relative_to(source) for p in source.rglob("*"))
+    run = [*args, "--resume", "--output-dir", str(run_dir), "--results", str(results_md)]
+    benchmark.main([*run, "--trainings-from", str(source)])  # not --report-only: would it train?
+    markdown = results_md.read_text()
+    assert str(source / "close_door" / "pfm_cfm" / "seed0" / "train") in markdown
+    assert f"the demos and checkpoints of `{source}`" in markdown and "| k sweep | none |" in markdown
+    assert sorted(p.relative_to(source) for p in source.rglob("*")) == before  # nothing written there
+    with pytest.raises(SystemExit, match="trainings_from"):  # the run dir is bound to its source
+        benchmark.main(report_only)

@@ -82,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--steps", type=int, default=None, help="training steps (every method)")
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--eval-episodes", type=int, default=None)
-    parser.add_argument("--ks", nargs="+", type=int, default=None, help="inference steps for CFM and DDIM")
+    parser.add_argument(
+        "--ks", nargs="*", type=int, default=None, help="inference steps for CFM and DDIM (none: no k sweep)"
+    )
     parser.add_argument("--points", type=int, default=None, help="points per cloud")
     parser.add_argument("--episode-length", type=int, default=None, help="evaluation time limit (ticks)")
     parser.add_argument("--num-workers", type=int, default=None, help="lerobot-train data-loader workers")
@@ -94,6 +96,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--results", type=Path, default=Path("docs/RESULTS.md"), help="the report to write")
     parser.add_argument(
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
+    )
+    parser.add_argument(
+        "--trainings-from",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="evaluate the demos and checkpoints of that earlier run (same training budget) instead of "
+        "recording and training, e.g. with more --eval-episodes; nothing in it is written",
     )
     parser.add_argument(
         "--note", default=None, help="a paragraph for the report's head (how the run was done, caveats)"
@@ -132,24 +142,38 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "pfm_flags": list(budget.pfm_flags),
         "diffusion_flags": list(budget.diffusion_flags),
         "eval_seed": EVAL_SEED,
+        "trainings_from": str(args.trainings_from) if args.trainings_from else None,
     }
     return settings
 
 
 # The settings a finished sub-run depends on: a resumed benchmark must keep them.
-FINGERPRINT = (
+TRAINING_FINGERPRINT = (
     "num_episodes",
     "steps",
     "batch_size",
-    "eval_episodes",
     "points",
     "cameras",
     "image_size",
-    "episode_length",
     "pfm_flags",
     "diffusion_flags",
-    "eval_seed",
 )
+FINGERPRINT = (*TRAINING_FINGERPRINT, "eval_episodes", "episode_length", "eval_seed", "trainings_from")
+
+
+def check_trainings_from(settings: dict) -> None:
+    """``--trainings-from``: an earlier pfm-benchmark run with the same training budget."""
+    source = Path(settings["trainings_from"])
+    manifest = source / "benchmark.json"
+    if not manifest.exists():
+        raise SystemExit(f"--trainings-from {source} is not a pfm-benchmark run (no benchmark.json).")
+    before = json.loads(manifest.read_text())
+    changed = [k for k in TRAINING_FINGERPRINT if before.get(k) != settings[k]]
+    if changed:
+        raise SystemExit(
+            f"--trainings-from {source} was trained with another budget ({', '.join(changed)}: "
+            f"{[before.get(k) for k in changed]} there, {[settings[k] for k in changed]} here)."
+        )
 
 
 def available_objectives() -> set[str]:
@@ -400,6 +424,8 @@ class Benchmark:
         self.commands: list[str] = []
         self.failures: list[str] = []
         self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
+        # Where the demos and trainings are: this run's, or those of --trainings-from (read only).
+        self.trainings_dir = Path(settings["trainings_from"]) if settings.get("trainings_from") else run_dir
         path = run_dir / "results.json"
         self.results = json.loads(path.read_text()) if path.exists() else {}
         self.results.setdefault("runs", {})
@@ -426,8 +452,16 @@ class Benchmark:
             return None
 
     def record(self, task: str) -> Path | None:
-        data_dir = self.run_dir / task / "data"
+        data_dir = self.trainings_dir / task / "data"
         done = data_dir / "meta" / "info.json"
+        if self.trainings_dir != self.run_dir:
+            if not done.exists():
+                self.missing.append(str(data_dir))
+                step(f"{task}: no demos in --trainings-from {self.trainings_dir}; skipped")
+                return None
+            step(f"{task}: re-using the demos at {data_dir} (--trainings-from)")
+            self.recordings[task] = self.demos_recording(task, data_dir)
+            return data_dir
         if data_dir.exists() and not done.exists() and not self.report_only:
             move_aside(data_dir)
         if not done.exists():
@@ -478,23 +512,29 @@ class Benchmark:
         if method.chance:
             self.run_chance(task, seed, data_dir, sub, entry)
             return
-        train_dir = sub / "train"
+        trained = self.trainings_dir / task / method.name / f"seed{seed}"
+        train_dir = trained / "train"
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         done = checkpoint / "train_config.json"
-        if train_dir.exists() and not done.exists() and not self.report_only:
+        elsewhere = trained != sub  # --trainings-from: never train or move anything there
+        if train_dir.exists() and not done.exists() and not self.report_only and not elsewhere:
             move_aside(train_dir)
         where = f"{task} / {method.name} / seed {seed}"
         if done.exists():
             doing = "re-using the checkpoint"
+        elif elsewhere:
+            self.missing.append(str(train_dir))
+            step(f"{where}: not trained in --trainings-from {self.trainings_dir}; skipped")
+            return
         else:
             doing = "not trained (--report-only)" if self.report_only else "training"
         step(
             f"{where}: {doing} ({settings['steps']} steps, batch {settings['batch_size']}; "
-            f"log {sub / 'train.log'})"
+            f"log {trained / 'train.log'})"
         )
         recording = self.recordings[task]
         command = train_command(settings, method, task, seed, data_dir, train_dir)
-        seconds = self.cli(command, sub / "train.log", train_progress, done)
+        seconds = self.cli(command, trained / "train.log", train_progress, done)
         if seconds is None:
             return
         entry["train_seconds"] = seconds
@@ -640,6 +680,8 @@ def main(argv: list[str] | None = None) -> None:
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
     if args.report_only and not (args.resume and args.output_dir):
         raise SystemExit("--report-only needs --resume and the --output-dir of an existing run.")
+    if settings["trainings_from"]:
+        check_trainings_from(settings)
     manifest = run_dir / "benchmark.json"
     if run_dir.exists():
         if not args.resume:
@@ -694,7 +736,7 @@ def main(argv: list[str] | None = None) -> None:
     bench.results.update(
         settings=settings,
         machine=machine_info(settings["device"]),
-        run_commits=dict(run_commits(run_dir)),
+        run_commits=dict(run_commits(bench.trainings_dir)),
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,

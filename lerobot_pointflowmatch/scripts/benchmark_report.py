@@ -124,7 +124,12 @@ def render_markdown(
         f"{', '.join(map(str, s['seeds']))} (`lerobot-train --seed`) |",
         f"| evaluation | {s['eval_episodes']} episodes per run (`lerobot-eval`, seeds {s['eval_seed']} + i), "
         f"time limit {s['episode_length'] or 'the task default'} ticks |",
-        f"| k sweep | {', '.join(map(str, ks))} (CFM and DDIM) |",
+        f"| k sweep | {', '.join(map(str, ks)) + ' (CFM and DDIM)' if ks else 'none'} |",
+        *(
+            [f"| trainings | the demos and checkpoints of `{s['trainings_from']}`, evaluated anew |"]
+            if s.get("trainings_from")
+            else []
+        ),
         f"| PointFlowMatch flags | {' '.join(f'`{f}`' for f in s['pfm_flags']) or 'the CPU preset'} |",
         f"| diffusion flags | {' '.join(f'`{f}`' for f in s['diffusion_flags']) or 'LeRobot defaults'} |",
         "",
