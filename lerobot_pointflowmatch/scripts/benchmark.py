@@ -161,19 +161,25 @@ TRAINING_FINGERPRINT = (
 FINGERPRINT = (*TRAINING_FINGERPRINT, "eval_episodes", "episode_length", "eval_seed", "trainings_from")
 
 
+def budget_changes(manifest: Path, settings: dict, keys: tuple[str, ...]) -> str | None:
+    """Which of ``keys`` the run of ``manifest`` (its benchmark.json) had otherwise, or None."""
+    before = json.loads(manifest.read_text())
+    changed = [k for k in keys if before.get(k) != settings[k]]
+    if not changed:
+        return None
+    there, here = [before.get(k) for k in changed], [settings[k] for k in changed]
+    return f"{', '.join(changed)}: {there} there, {here} here"
+
+
 def check_trainings_from(settings: dict) -> None:
     """``--trainings-from``: an earlier pfm-benchmark run with the same training budget."""
     source = Path(settings["trainings_from"])
     manifest = source / "benchmark.json"
     if not manifest.exists():
         raise SystemExit(f"--trainings-from {source} is not a pfm-benchmark run (no benchmark.json).")
-    before = json.loads(manifest.read_text())
-    changed = [k for k in TRAINING_FINGERPRINT if before.get(k) != settings[k]]
-    if changed:
-        raise SystemExit(
-            f"--trainings-from {source} was trained with another budget ({', '.join(changed)}: "
-            f"{[before.get(k) for k in changed]} there, {[settings[k] for k in changed]} here)."
-        )
+    changes = budget_changes(manifest, settings, TRAINING_FINGERPRINT)
+    if changes:
+        raise SystemExit(f"--trainings-from {source} was trained with another budget ({changes}).")
 
 
 def available_objectives() -> set[str]:
@@ -693,13 +699,11 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(
                 f"{run_dir} is not a pfm-benchmark run (no benchmark.json); nothing was touched."
             )
-        before = json.loads(manifest.read_text())
-        changed = [k for k in FINGERPRINT if before.get(k) != settings[k]]
-        if changed:
+        changes = budget_changes(manifest, settings, FINGERPRINT)
+        if changes:
             raise SystemExit(
-                f"--resume with a different budget ({', '.join(changed)}: "
-                f"{[before.get(k) for k in changed]} before, {[settings[k] for k in changed]} now); "
-                "finished runs would not be comparable. Use another --output-dir."
+                f"--resume with a different budget ({changes}); finished runs would not be "
+                "comparable. Use another --output-dir."
             )
     run_dir.mkdir(parents=True, exist_ok=True)
     manifest.write_text(json.dumps(settings, indent=1))
