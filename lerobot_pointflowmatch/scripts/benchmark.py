@@ -431,7 +431,8 @@ class Benchmark:
         self.failures: list[str] = []
         self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
         # Where the demos and trainings are: this run's, or those of --trainings-from (read only).
-        self.trainings_dir = Path(settings["trainings_from"]) if settings.get("trainings_from") else run_dir
+        self.trainings_elsewhere = bool(settings.get("trainings_from"))
+        self.trainings_dir = Path(settings["trainings_from"]) if self.trainings_elsewhere else run_dir
         path = run_dir / "results.json"
         self.results = json.loads(path.read_text()) if path.exists() else {}
         self.results.setdefault("runs", {})
@@ -460,27 +461,27 @@ class Benchmark:
     def record(self, task: str) -> Path | None:
         data_dir = self.trainings_dir / task / "data"
         done = data_dir / "meta" / "info.json"
-        if self.trainings_dir != self.run_dir:
+        if self.trainings_elsewhere:  # never record there
             if not done.exists():
                 self.missing.append(str(data_dir))
                 step(f"{task}: no demos in --trainings-from {self.trainings_dir}; skipped")
                 return None
             step(f"{task}: re-using the demos at {data_dir} (--trainings-from)")
-            self.recordings[task] = self.demos_recording(task, data_dir)
-            return data_dir
-        if data_dir.exists() and not done.exists() and not self.report_only:
-            move_aside(data_dir)
-        if not done.exists():
-            step(
-                f"{task}: recording {self.settings['num_episodes']} expert demos (+ the {IMAGE_CAMERA} image)"
-            )
         else:
-            step(f"{task}: re-using the demos at {data_dir}")
-        data_dir.parent.mkdir(parents=True, exist_ok=True)
-        log = data_dir.parent / "record.log"
-        seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
-        if seconds is None:
-            return None
+            if data_dir.exists() and not done.exists() and not self.report_only:
+                move_aside(data_dir)
+            if not done.exists():
+                step(
+                    f"{task}: recording {self.settings['num_episodes']} expert demos "
+                    f"(+ the {IMAGE_CAMERA} image)"
+                )
+            else:
+                step(f"{task}: re-using the demos at {data_dir}")
+            data_dir.parent.mkdir(parents=True, exist_ok=True)
+            log = data_dir.parent / "record.log"
+            seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
+            if seconds is None:
+                return None
         self.recordings[task] = self.demos_recording(task, data_dir)
         return data_dir
 
@@ -522,7 +523,7 @@ class Benchmark:
         train_dir = trained / "train"
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         done = checkpoint / "train_config.json"
-        elsewhere = trained != sub  # --trainings-from: never train or move anything there
+        elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
         if train_dir.exists() and not done.exists() and not self.report_only and not elsewhere:
             move_aside(train_dir)
         where = f"{task} / {method.name} / seed {seed}"
