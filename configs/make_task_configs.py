@@ -6,6 +6,11 @@ Each file is the preset's policy (configs/cpu.json or configs/paper.json) plus t
 dataset (as `pfm-record --root data/<task>` writes it) and its simulator for evaluation.
 Edit the presets or this script, not the generated files; tests/test_configs.py checks
 that they agree.
+
+The files hold only fields that every supported LeRobot line reads the same way: the
+periodic-evaluation and tracking flags differ between lines (``--eval_freq`` / ``--wandb.*``
+on 0.4.4, ``--env_eval_freq`` on 0.6+, ``--trackio.*`` on 0.7) and stay on the command line;
+LeRobot's default evaluation frequency (every 20 000 steps) is the paper preset's.
 """
 
 from __future__ import annotations
@@ -19,10 +24,10 @@ HERE = Path(__file__).resolve().parent
 
 PRESETS = {
     # preset: (policy overrides, env points, run overrides)
-    "cpu": ({"device": "cpu", "push_to_hub": False}, 256, {"steps": 1000, "num_workers": 1, "eval_freq": 0}),
+    "cpu": ({"device": "cpu", "push_to_hub": False}, 256, {"steps": 1000, "num_workers": 1}),
     # Our simulator records at 10 Hz, about the paper's effective rate (20 Hz subsampled by 3),
     # so the paper preset's frame_stride of 3 becomes 1 here.
-    "paper": ({"device": "cuda", "push_to_hub": False, "frame_stride": 1}, 4096, {"eval_freq": 20000}),
+    "paper": ({"device": "cuda", "push_to_hub": False, "frame_stride": 1}, 4096, {}),
 }
 
 
@@ -36,7 +41,6 @@ def task_config(task: str, preset: str) -> dict:
         **{k: v for k, v in base.items() if k != "policy"},
         **run_overrides,
         "eval": {"n_episodes": 50, "batch_size": 1},
-        "wandb": {"enable": False},
     }
 
 

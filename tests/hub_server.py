@@ -26,6 +26,7 @@ import contextlib
 import hashlib
 import json
 import logging
+import os
 import re
 import threading
 import time
@@ -137,6 +138,10 @@ class HubServer:
             "https_proxy": "http://127.0.0.1:9",
             "http_proxy": "http://127.0.0.1:9",
             "no_proxy": "127.0.0.1,localhost",
+            # Requests hard-wired to https://huggingface.co come here too (see its docstring).
+            "PYTHONPATH": os.pathsep.join(
+                [str(Path(__file__).with_name("hub_redirect")), *filter(None, [os.environ.get("PYTHONPATH")])]
+            ),
         }
 
     # ------------------------------------------------------------------ storage
@@ -324,6 +329,9 @@ class HubHandler(BaseHTTPRequestHandler):
             return self._create_repo(json.loads(body or b"{}"))
         if method == "POST" and path == "/api/validate-yaml":
             return self._validate_yaml(json.loads(body or b"{}"))
+        if method == "GET" and path == "/api/agent-harnesses":
+            # huggingface_hub 1.x fetches this registry for its user agent; an empty one detects none.
+            return self._json(200, {"standardEnvVars": [], "harnesses": {}})
         if method == "GET" and path == "/api/whoami-v2":
             self._auth()
             return self._json(
@@ -512,7 +520,11 @@ def loopback_hub(tmp_path_factory: pytest.TempPathFactory):
     and, on exit, fails on any request the server did not implement."""
     import huggingface_hub.constants as constants
     import huggingface_hub.file_download as file_download
-    from huggingface_hub.utils import reset_sessions
+    import huggingface_hub.utils as hub_utils
+
+    # Drop the HTTP sessions built so far: reset_sessions (huggingface_hub 0.x, requests) or
+    # close_session (1.x, httpx), whichever this version has.
+    reset_sessions = getattr(hub_utils, "reset_sessions", None) or hub_utils.close_session
 
     server = HubServer(tmp_path_factory.mktemp("hub_repos")).start()
     hf_home = tmp_path_factory.mktemp("hf_home")
@@ -525,7 +537,8 @@ def loopback_hub(tmp_path_factory: pytest.TempPathFactory):
         template = server.url + "/{repo_id}/resolve/{revision}/{filename}"
         mp.setattr(constants, "ENDPOINT", server.url)
         mp.setattr(constants, "HUGGINGFACE_CO_URL_TEMPLATE", template)
-        mp.setattr(file_download, "HUGGINGFACE_CO_URL_TEMPLATE", template)
+        if hasattr(file_download, "HUGGINGFACE_CO_URL_TEMPLATE"):  # a module-level copy in 0.x
+            mp.setattr(file_download, "HUGGINGFACE_CO_URL_TEMPLATE", template)
         mp.setattr(constants, "HF_HUB_OFFLINE", False)
         mp.setattr(constants, "HF_HOME", str(hf_home))
         mp.setattr(constants, "HF_HUB_CACHE", str(hf_home / "hub"))

@@ -15,6 +15,7 @@ import torch
 from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type)
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
@@ -60,7 +61,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
             "--save_freq=6",
             "--log_freq=6",
             "--num_workers=0",
-            "--wandb.enable=false",
+            *compat.train_cli_flags(),
             f"--output_dir={out}",
         ],
         cwd=tmp_path,

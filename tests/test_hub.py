@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from hub_server import TOKEN, hub_env, module_hub_env  # noqa: F401  (fixtures)
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 REPO_ID = "testuser/pfm-tiny"
@@ -103,7 +104,7 @@ def pushed(module_hub_env, tmp_path_factory):  # noqa: F811
          f"--dataset.root={data}",
          "--policy.device=cpu", "--policy.horizon=8", "--policy.down_dims=[32,64,128]",
          "--policy.push_to_hub=true", f"--policy.repo_id={REPO_ID}",
-         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", "--wandb.enable=false",
+         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", *compat.train_cli_flags(),
          f"--output_dir={out}"],
         work,
     )  # fmt: skip
@@ -120,11 +121,13 @@ def test_lerobot_train_pushes_model_config_processors_and_card(pushed):
     assert "policy_preprocessor.json" in pre and "policy_postprocessor.json" in post
     assert any(name.endswith("normalizer_processor.safetensors") for name in pre)  # the statistics
     assert any(name.endswith("unnormalizer_processor.safetensors") for name in post)
-    assert hub.uploaded(REPO_ID) == [
-        ["README.md", "config.json", "model.safetensors", "train_config.json"],
-        pre,
-        post,
-    ]
+    # LeRobot 0.4.4 and 0.6 push the card and train config with the weights, 0.7 in a commit of
+    # its own after the processors; each processor is always a commit of its own.
+    uploads = hub.uploaded(REPO_ID)
+    assert pre in uploads and post in uploads
+    assert sorted(name for commit in uploads for name in commit) == sorted(
+        ["README.md", "config.json", "model.safetensors", "train_config.json", *pre, *post]
+    )
     files = hub.files(REPO_ID)
     # What went up is the last checkpoint plus the model card, the same bytes.
     assert set(files) == set(local) | {"README.md"}
@@ -138,10 +141,11 @@ def test_lerobot_train_pushes_model_config_processors_and_card(pushed):
 
     card = ModelCard(files["README.md"].decode())
     assert card.data.library_name == "lerobot" and card.data.pipeline_tag == "robotics"
-    assert card.data.datasets == ["local/pfm_synthetic_reach"]
+    datasets = card.data.datasets  # a list in our card, a string in LeRobot 0.7's
+    assert (datasets if isinstance(datasets, list) else [datasets]) == ["local/pfm_synthetic_reach"]
     assert {"pointflowmatch", "lerobot", "robotics"} <= set(card.data.tags)
-    assert "PointFlowMatch" in card.text and f"--policy.path={REPO_ID}" in card.text
-    assert "`observation.pointcloud` (64, 3)" in card.text
+    assert card.data.model_name == "pointflowmatch" and f"--policy.path={REPO_ID}" in card.text
+    assert "observation.pointcloud" in card.text  # the inputs (our card on 0.4.4/0.6, LeRobot's on 0.7)
     assert "not recognized" not in card.text  # LeRobot's template text for unknown policy types
 
 

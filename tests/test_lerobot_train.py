@@ -11,6 +11,7 @@ import torch
 from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
 
 pytestmark = pytest.mark.slow
@@ -47,7 +48,7 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
             "--save_freq=20",
             "--log_freq=10",
             "--num_workers=0",
-            "--wandb.enable=false",
+            *compat.train_cli_flags(),
             f"--output_dir={out}",
         ],
         cwd=tmp_path,

@@ -16,6 +16,7 @@ from lerobot.processor import PolicyProcessorPipeline
 from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the steps)
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig, pointcloud_steps
 from lerobot_pointflowmatch.processor.pointcloud_steps import (
@@ -523,7 +524,7 @@ def test_lerobot_train_takes_the_processing_flags_and_saves_them(tmp_path: Path)
         "--batch_size=4",
         "--save_freq=4",
         "--num_workers=0",
-        "--wandb.enable=false",
+        *compat.train_cli_flags(),
         f"--output_dir={out}",
     ]
     run_cli(["lerobot-train", *args], tmp_path)

@@ -1,11 +1,12 @@
-"""Opt-in speed-up of LeRobotDataset's multi-frame queries (LeRobot 0.4.4 with ``datasets`` >= 4.4).
+"""Opt-in speed-up of LeRobotDataset's multi-frame queries (LeRobot 0.4.4 and 0.6.x, ``datasets`` >= 4.4).
 
 Why: a policy that asks for an action chunk (``delta_timestamps``) makes LeRobotDataset
 read, per training sample, the chunk's rows of one column. LeRobot always sets a custom
 format (``hf_transform_to_torch``), and since ``datasets`` 4.4 a column read on such a
 dataset fetches and converts whole rows: every frame of the chunk has its point cloud
 turned into a tensor and its images decoded, then thrown away (LeRobot issue #2895,
-fixed upstream by PR #4314; lerobot 0.4.4 has it). Reading single columns takes about 3x
+fixed upstream by PR #4314: lerobot 0.4.4 and 0.6.x have it, 0.7 reads single columns
+itself, so there this does nothing). Reading single columns takes about 3x
 less time per sample on a loaded 2-core machine (``benchmarks/bench_dataset.py``), so CPU
 training waits less on its data loader.
 
@@ -13,8 +14,9 @@ The replacement reads each key from a ``select_columns`` view of the same table 
 projection, no copy) kept per dataset. Samples are identical (tested in
 ``tests/test_column_queries.py``). It is applied only when asked (``PFM_FAST_DATASET=1`` in
 the environment when the plugin is imported, or :func:`enable_column_queries`), because it
-changes a method of LeRobot's own class for every policy in the process, and only on the
-LeRobot versions it was checked against.
+changes a method of LeRobot's own class for every policy in the process, and only where
+:func:`lerobot_pointflowmatch.compat.slow_chunk_query` names the slow method (the class that
+owns it differs: ``LeRobotDataset`` in 0.4.4, ``DatasetReader`` in 0.6).
 """
 
 from __future__ import annotations
@@ -24,14 +26,16 @@ import os
 
 import torch
 
-ENV_VAR = "PFM_FAST_DATASET"
-CHECKED_LEROBOT_VERSIONS = ("0.4.4",)
+from lerobot_pointflowmatch import compat
 
-_original_query = None  # LeRobotDataset._query_hf_dataset before enable_column_queries
+ENV_VAR = "PFM_FAST_DATASET"
+
+_original_query = None  # the slow _query_hf_dataset before enable_column_queries
+_meta_attribute = "meta"  # where the patched class keeps the dataset's metadata
 
 
 def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, torch.Tensor]:
-    """``LeRobotDataset._query_hf_dataset`` reading only the queried column of each key.
+    """LeRobot's ``_query_hf_dataset`` reading only the queried column of each key.
 
     Args:
         query_indices: key -> absolute frame indices (T of them).
@@ -44,7 +48,7 @@ def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, tor
     views = cache[1]
     result = {}
     for key, absolute in query_indices.items():
-        if key in self.meta.video_keys:
+        if key in getattr(self, _meta_attribute).video_keys:
             continue
         rows = (
             absolute
@@ -60,35 +64,32 @@ def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, tor
 def enable_column_queries() -> bool:
     """Route LeRobotDataset's multi-frame queries through per-column views; True if applied.
 
-    Does nothing (and says so in the log) on a LeRobot version it was not checked against.
-    Calling it twice is harmless.
+    Does nothing (and says so in the log) where LeRobot's own query already reads single
+    columns (0.7). Calling it twice is harmless.
     """
-    global _original_query
-    import lerobot
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if lerobot.__version__ not in CHECKED_LEROBOT_VERSIONS:
-        logging.warning(
-            "%s: column queries are checked only on lerobot %s, not %s; LeRobotDataset left as it is.",
+    global _original_query, _meta_attribute
+    target = compat.slow_chunk_query()
+    if target is None:
+        logging.info(
+            "%s: lerobot %s already reads each chunk key from its own column; nothing to do.",
             ENV_VAR,
-            ", ".join(CHECKED_LEROBOT_VERSIONS),
-            lerobot.__version__,
+            compat.LEROBOT_VERSION,
         )
         return False
+    owner, _meta_attribute = target
     if _original_query is None:
-        _original_query = LeRobotDataset._query_hf_dataset
-        LeRobotDataset._query_hf_dataset = _query_by_column
-        logging.info("%s: LeRobotDataset reads each chunk key from its own column view", ENV_VAR)
+        _original_query = owner._query_hf_dataset
+        owner._query_hf_dataset = _query_by_column
+        logging.info("%s: %s reads each chunk key from its own column view", ENV_VAR, owner.__name__)
     return True
 
 
 def disable_column_queries() -> None:
     """Put LeRobot's own ``_query_hf_dataset`` back."""
     global _original_query
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    if _original_query is not None:
-        LeRobotDataset._query_hf_dataset = _original_query
+    target = compat.slow_chunk_query()
+    if target is not None and _original_query is not None:
+        target[0]._query_hf_dataset = _original_query
         _original_query = None
 
 

@@ -157,11 +157,11 @@ def rollout_expert(env, seed: int) -> tuple[list[dict[str, np.ndarray]], bool]:
         action = expert.act(sim.handles.tcp_pose(sim.data)[0])
         frame = {
             "observation.state": obs["agent_pos"],
-            "observation.pointcloud": obs["environment_state"],
+            "observation.pointcloud": obs[env.cloud_key],
             "action": action.astype(np.float32),
         }
-        for camera, image in obs.get("pixels", {}).items():
-            frame[f"observation.images.{camera}"] = image
+        for camera in env.image_cameras:  # not the video camera's frames, if any
+            frame[f"observation.images.{camera}"] = obs["pixels"][camera]
         frames.append(frame)
         obs, _, terminated, _, info = env.step(action)
         if terminated:

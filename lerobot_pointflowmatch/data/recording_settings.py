@@ -17,8 +17,16 @@ from typing import Any
 
 RECORDING_FILE = Path("meta") / "pfm_recording.json"
 
-# PandaPointCloudEnv arguments that do not change what an observation looks like.
-_NOT_OBSERVATION = ("render_mode", "scene_config")
+# PandaPointCloudEnv arguments that do not change how the policy's inputs are made (where the
+# cloud is put, and the video frames, are for LeRobot's evaluation, not for the policy).
+_NOT_OBSERVATION = (
+    "render_mode",
+    "scene_config",
+    "cloud_key",
+    "video_camera",
+    "video_size",
+    "video_in_observation",
+)
 
 
 def resolve_env_settings(task: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:

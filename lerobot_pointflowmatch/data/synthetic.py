@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_pointflowmatch.geometry.rotations import EE_DIM
+from lerobot_pointflowmatch.geometry.rotations import EE_DIM, EE_NAMES
 
 TASK = "reach the cube and close the gripper above it"
 FPS = 10
@@ -142,7 +142,7 @@ def synthetic_episode(seed: int, n_points: int, task: ReachTask = ReachTask()) -
 def dataset_features(n_points: int, point_dim: int = 3) -> dict[str, dict]:
     """LeRobotDataset feature spec of the synthetic (and simulator) demos: 10-D state and
     action, and an (n_points, point_dim) cloud (xyz, or xyz + rgb)."""
-    ee_names = ["x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper_open"]
+    ee_names = list(EE_NAMES)
     channels = "xyz" if point_dim == 3 else "xyzrgb"
     return {
         "observation.state": {"dtype": "float32", "shape": (EE_DIM,), "names": ee_names},

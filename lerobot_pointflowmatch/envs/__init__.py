@@ -22,3 +22,7 @@ import sys
 
 if sys.platform.startswith("linux"):
     os.environ.setdefault("MUJOCO_GL", "egl")
+
+# The camera of evaluation videos (see panda.default_cameras): it shows the gripper and the
+# task's object. Here so the LeRobot env config can name it without loading MuJoCo.
+VIDEO_CAMERA = "overview"

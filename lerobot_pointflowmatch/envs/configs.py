@@ -2,7 +2,7 @@
 
 Registered when the plugin is imported (LeRobot 0.4.4 discovers policy plugins but not env
 plugins), so ``lerobot-eval --env.type=panda_pointcloud --env.task=open_drawer`` and
-lerobot-train's periodic evaluation need no extra flag.
+lerobot-train's periodic evaluation need no extra flag on any supported LeRobot line.
 """
 
 from __future__ import annotations
@@ -13,8 +13,11 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
+from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
 from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
+from lerobot_pointflowmatch.geometry.rotations import EE_NAMES
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 
@@ -23,9 +26,12 @@ from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 class PandaPointCloudEnvConfig(EnvConfig):
     """A simulated Franka Panda task observed through a depth-derived point cloud.
 
-    The env emits the cloud as ``environment_state`` (LeRobot 0.4.4 keeps only that,
-    ``agent_pos``, ``pixels`` and ``robot_state``); the policy's point-cloud step reads it
-    from ``observation.environment_state``.
+    The env emits the cloud under :data:`compat.ENV_CLOUD_KEY`: ``pointcloud`` on LeRobot 0.6+,
+    which reach the policy as ``observation.pointcloud`` with no rename map; ``environment_state``
+    on 0.4.4, whose lerobot-eval keeps only that, ``agent_pos``, ``pixels`` and ``robot_state``
+    (the policy's point-cloud input step moves it to ``observation.pointcloud``). Videos show
+    ``video_camera`` at ``video_height`` x ``video_width``; on 0.7, which records them from the
+    first RGB observation, the env returns that frame in ``pixels`` too.
     """
 
     task: str = "open_drawer"
@@ -44,6 +50,9 @@ class PandaPointCloudEnvConfig(EnvConfig):
     image_height: int = 128
     image_width: int = 128
     render_mode: str = "rgb_array"
+    video_camera: str = VIDEO_CAMERA
+    video_height: int = 256
+    video_width: int = 256
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -54,9 +63,9 @@ class PandaPointCloudEnvConfig(EnvConfig):
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(10,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(10,)),
             # STATE, as LeRobot types the same cloud when it comes from a dataset.
-            "environment_state": PolicyFeature(type=FeatureType.STATE, shape=(self.num_points, point_dim)),
+            compat.ENV_CLOUD_KEY: PolicyFeature(type=FeatureType.STATE, shape=(self.num_points, point_dim)),
         }
-        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_POINTCLOUD}
+        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, compat.ENV_CLOUD_KEY: OBS_POINTCLOUD}
         for camera in self.image_cameras:
             key = f"pixels/{camera}"
             self.features[key] = PolicyFeature(
@@ -87,4 +96,22 @@ class PandaPointCloudEnvConfig(EnvConfig):
             "control_hz": float(self.fps),
             "render_mode": self.render_mode,
             "episode_steps": self.episode_length,  # None: the task's default (see registration.py)
+            "cloud_key": compat.ENV_CLOUD_KEY,
+            "video_camera": self.video_camera,
+            "video_size": (self.video_height, self.video_width),
+            "video_in_observation": compat.VIDEO_FROM_OBSERVATION,
         }
+
+    def sim_settings(self) -> dict:
+        """LeRobot 0.7 builds its envs from this: our gym id and kwargs, absolute end-effector
+        pose actions, and the names of the state and action components."""
+        return compat.gym_sim_settings(
+            gym_id=self.gym_id,
+            gym_kwargs=self.gym_kwargs,
+            task=self.task,
+            fps=self.fps,
+            control_mode="eef_pose",
+            semantics="panda_pointcloud-eef-pose-v1",
+            state_names=EE_NAMES,
+            action_names=EE_NAMES,
+        )

@@ -603,6 +603,9 @@ def default_cameras() -> tuple[CameraSpec, ...]:
         CameraSpec("left_shoulder", (-0.05, 0.5, 0.75), (0.55, -0.05, 0.0), fovy=50.0),
         CameraSpec("right_shoulder", (-0.05, -0.5, 0.75), (0.55, 0.05, 0.0), fovy=50.0),
         CameraSpec("overhead", (0.45, 0.0, 1.25), (0.45, 0.0, 0.0), fovy=50.0, up=(1.0, 0.0, 0.0)),
+        # For videos, not clouds: high on the robot's left, so the gripper and the side of each
+        # object that the robot works on (it faces the robot) are both in view.
+        CameraSpec("overview", (-0.15, 1.2, 0.95), (0.45, 0.0, 0.25), fovy=50.0),
     )
 
 

@@ -1,27 +1,30 @@
 """The gymnasium environment: a Panda task observed through depth-derived point clouds.
 
-Observation (a dict, laid out for LeRobot 0.4.4's ``preprocess_observation``, which keeps
-only ``agent_pos``, ``environment_state``, ``pixels`` and ``robot_state``):
+Observation (a dict):
 
 - ``agent_pos`` (10,) float32: TCP xyz, rot6d (first two columns of its rotation matrix),
   gripper open fraction (1 open);
-- ``environment_state`` (num_points, 3 or 6) float32: the point cloud in the world frame,
-  merged from the depth of ``cameras``, cropped to the task's workspace and (by default)
-  to above the table top, optionally voxel downsampled, sampled to exactly ``num_points``
-  (xyz, then rgb in [0, 1] with ``use_color``). LeRobot calls it
-  ``observation.environment_state``; the policy's point-cloud input step maps it to
-  ``observation.pointcloud``;
-- ``pixels`` (only with ``image_cameras``): {camera: (H, W, 3) uint8}.
+- the point cloud at ``cloud_key`` (default ``pointcloud``), (num_points, 3 or 6) float32, in
+  the world frame: merged from the depth of ``cameras``, cropped to the task's workspace and
+  (by default) to above the table top, optionally voxel downsampled, sampled to exactly
+  ``num_points`` (xyz, then rgb in [0, 1] with ``use_color``). LeRobot 0.6+ pass it to the
+  policy as ``observation.pointcloud``; for LeRobot 0.4.4, whose ``lerobot-eval`` keeps only
+  four known keys, ``--env.type=panda_pointcloud`` sets ``cloud_key="environment_state"``
+  and the policy's point-cloud input step moves it back (see :mod:`lerobot_pointflowmatch.compat`);
+- ``pixels`` (with ``image_cameras``, or ``video_in_observation``): {camera: (H, W, 3) uint8}.
+  With ``video_in_observation`` the ``video_camera``'s frame comes first, since LeRobot 0.7
+  makes its evaluation videos from the first RGB observation.
 
 Action: (10,) absolute TCP target (xyz, rot6d, gripper open fraction), reached through
 damped-least-squares IK on the joint position servos at no more than Franka's rated
-joint speeds; one action per control tick (``control_hz``). A non-finite action raises
-``ValueError``.
+joint speeds; one action per control tick (``control_hz``). An action of another shape or a
+non-finite one raises ``ValueError``.
 
 Episode: ``reset(seed=...)`` draws the object's pose from the seed (same seed, same scene,
 same first observation); ``terminated`` on success, ``truncated`` by gymnasium's time limit
 (``max_episode_steps`` of the registered id); ``info["is_success"]`` always present.
-Reward: 1 on success, else 0.
+Reward: 1 on success, else 0. ``render()`` returns the ``video_camera``'s RGB frame, at
+``metadata["render_fps"]`` (an integer: LeRobot's video writers need one).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.panda import SceneConfig
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
@@ -58,9 +62,14 @@ class PandaPointCloudEnv(gym.Env):
         use_color: append rgb in [0, 1] to each point.
         sampling: ``random`` (from the env's seeded RNG) or ``fps`` (farthest point).
         image_cameras: cameras returned as RGB ``pixels`` (for image-based baselines).
-        image_size: (height, width) of those images and of ``render()``.
+        image_size: (height, width) of those images.
         control_hz: actions per simulated second.
-        render_mode: ``rgb_array`` (``render()`` returns the front camera's RGB frame).
+        render_mode: ``rgb_array`` (``render()`` returns the video camera's RGB frame) or None.
+        cloud_key: the observation key of the point cloud.
+        video_camera: the camera of ``render()`` and of ``video_in_observation``.
+        video_size: (height, width) of its frames.
+        video_in_observation: also return its frame in ``pixels`` every step (LeRobot 0.7's
+            lerobot-eval records videos from the observation, not from ``render()``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -80,6 +89,10 @@ class PandaPointCloudEnv(gym.Env):
         control_hz: float = 10.0,
         render_mode: str | None = "rgb_array",
         scene_config: SceneConfig | None = None,
+        cloud_key: str = "pointcloud",
+        video_camera: str = VIDEO_CAMERA,
+        video_size: tuple[int, int] = (256, 256),
+        video_in_observation: bool = False,
     ):
         super().__init__()
         if sampling not in ("random", "fps"):
@@ -94,6 +107,14 @@ class PandaPointCloudEnv(gym.Env):
             )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+        if cloud_key in ("agent_pos", "pixels"):
+            raise ValueError(f"cloud_key {cloud_key!r} is taken by another observation.")
+        if video_in_observation and video_camera in image_cameras:
+            raise ValueError(
+                f"video_camera {video_camera!r} is also an image camera; pick another for the video."
+            )
+        if not float(control_hz).is_integer():
+            raise ValueError(f"control_hz must be a whole number of actions per second, got {control_hz}.")
         self.sim = TaskSim(task, scene_config, control_hz=control_hz)
         self.task_name = self.sim.task.info.name
         self.task_description = self.sim.task.info.instruction
@@ -106,7 +127,9 @@ class PandaPointCloudEnv(gym.Env):
         )
         self.image_cameras = tuple(image_cameras)
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": control_hz}
+        self.cloud_key = cloud_key
+        self.video_camera, self.video_in_observation = video_camera, video_in_observation
+        self.metadata = {**self.metadata, "render_fps": int(control_hz)}
         workspace = self.sim.task.info.workspace
         crop_low, crop_high = np.array(workspace.low), np.array(workspace.high)
         if table_clearance is not None:
@@ -117,9 +140,11 @@ class PandaPointCloudEnv(gym.Env):
         model = self.sim.model
         self._depth_renderer = MultiCameraRenderer(model, self.cameras, *camera_size, rgb=use_color)
         self._image_renderer = None
-        render_cams = tuple(dict.fromkeys((*self.image_cameras, "front")))
-        if self.image_cameras or render_mode == "rgb_array":
-            self._image_renderer = MultiCameraRenderer(model, render_cams, *image_size, rgb=True)
+        if self.image_cameras:
+            self._image_renderer = MultiCameraRenderer(model, self.image_cameras, *image_size, rgb=True)
+        self._video_renderer = None
+        if video_in_observation or render_mode == "rgb_array":
+            self._video_renderer = MultiCameraRenderer(model, (video_camera,), *video_size, rgb=True)
         # Intrinsics are fixed per camera; extrinsics are read per frame (the wrist camera moves).
         self._intrinsics = torch.from_numpy(
             np.stack([self._depth_renderer.intrinsics[c] for c in self.cameras])
@@ -134,16 +159,16 @@ class PandaPointCloudEnv(gym.Env):
             cloud_low, cloud_high = np.r_[cloud_low, 0, 0, 0], np.r_[cloud_high, 1, 1, 1]
         observation = {
             "agent_pos": spaces.Box(ee_low, ee_high, dtype=np.float32),
-            "environment_state": spaces.Box(
+            cloud_key: spaces.Box(
                 np.broadcast_to(cloud_low, (num_points, len(cloud_low))).astype(np.float32),
                 np.broadcast_to(cloud_high, (num_points, len(cloud_high))).astype(np.float32),
                 dtype=np.float32,
             ),
         }
-        if self.image_cameras:
-            observation["pixels"] = spaces.Dict(
-                {c: spaces.Box(0, 255, (*image_size, 3), np.uint8) for c in self.image_cameras}
-            )
+        pixels = {c: spaces.Box(0, 255, (*video_size, 3), np.uint8) for c in self._video_cameras()}
+        pixels |= {c: spaces.Box(0, 255, (*image_size, 3), np.uint8) for c in self.image_cameras}
+        if pixels:
+            observation["pixels"] = spaces.Dict(pixels)
         self.observation_space = spaces.Dict(observation)
         self.action_space = spaces.Box(ee_low, ee_high, dtype=np.float32)
         self._torch_rng = torch.Generator()
@@ -158,9 +183,12 @@ class PandaPointCloudEnv(gym.Env):
         return self._observation(), {"is_success": False, "task": self.task_name}
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (10,):
-            raise ValueError(f"action must have 10 values (xyz, rot6d, gripper), got shape {action.shape}.")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape not in ((10,), (1, 10)):  # checked before any reshape: (2, 5) is no action
+            raise ValueError(
+                f"action must be (10,) (xyz, rot6d, gripper) or (1, 10), got shape {action.shape}."
+            )
+        action = action.reshape(-1)
         if not np.isfinite(action).all():
             raise ValueError(f"action contains NaN or inf: {action.tolist()}")
         self.sim.step(action)
@@ -168,12 +196,12 @@ class PandaPointCloudEnv(gym.Env):
         return self._observation(), float(success), success, False, {"is_success": success}
 
     def render(self):
-        if self._image_renderer is None:
+        if self._video_renderer is None:
             return None
-        return self._image_renderer.render(self.sim.data, ["front"])["front"].rgb
+        return self._video_renderer.render(self.sim.data)[self.video_camera].rgb
 
     def close(self):
-        for renderer in (self._depth_renderer, self._image_renderer):
+        for renderer in (self._depth_renderer, self._image_renderer, self._video_renderer):
             if renderer is not None:
                 renderer.close()
 
@@ -198,9 +226,15 @@ class PandaPointCloudEnv(gym.Env):
         cloud = pc.sample_points(points, valid, self.num_points, mode, generator=self._torch_rng)
         return cloud[0].numpy().astype(np.float32)
 
+    def _video_cameras(self) -> tuple[str, ...]:
+        return (self.video_camera,) if self.video_in_observation else ()
+
     def _observation(self) -> dict:
-        obs = {"agent_pos": self.sim.agent_pos(), "environment_state": self.point_cloud()}
+        obs = {"agent_pos": self.sim.agent_pos(), self.cloud_key: self.point_cloud()}
+        pixels = {c: self.render() for c in self._video_cameras()}  # first: LeRobot 0.7's video
         if self.image_cameras:
             frames = self._image_renderer.render(self.sim.data, self.image_cameras)
-            obs["pixels"] = {c: frames[c].rgb for c in self.image_cameras}
+            pixels |= {c: frames[c].rgb for c in self.image_cameras}
+        if pixels:
+            obs["pixels"] = pixels
         return obs

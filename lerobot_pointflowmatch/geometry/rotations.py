@@ -15,6 +15,9 @@ XYZ = slice(0, 3)
 ROT6D = slice(3, 9)
 GRIPPER = slice(9, 10)
 EE_DIM = 10
+# Component names (a dataset's feature names, LeRobot 0.7's state and action names): rot6d's
+# entries are the matrix's, row then column, first column first.
+EE_NAMES = ("x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper_open")
 
 
 def rot6d_to_matrix(rot6d: Tensor) -> Tensor:

@@ -22,8 +22,7 @@ from typing import Any, ClassVar
 
 import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
-from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
-from lerobot.processor.core import EnvTransition, TransitionKey
+from lerobot.processor import EnvTransition, ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry import pointcloud as pc

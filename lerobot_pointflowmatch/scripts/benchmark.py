@@ -35,6 +35,7 @@ from collections import Counter
 from datetime import datetime
 from pathlib import Path
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.scripts.benchmark_budgets import (
     BUDGETS,
     IMAGE_CAMERA,
@@ -231,7 +232,7 @@ def train_command(
         f"--log_freq={max(1, steps // 10)}",
         f"--num_workers={settings['num_workers']}",
         f"--seed={seed}",
-        "--wandb.enable=false",
+        *compat.train_cli_flags(),
         f"--output_dir={out}",
     ]
 

@@ -132,6 +132,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     import datasets
 
+    from lerobot_pointflowmatch import compat
     from lerobot_pointflowmatch.data.record import record_dataset
     from lerobot_pointflowmatch.data.recording_settings import eval_env_flags, read_recording_settings
 
@@ -158,7 +159,7 @@ def main(argv: list[str] | None = None) -> None:
             f"--log_freq={max(1, args.steps // 20)}",
             f"--num_workers={args.num_workers}",
             f"--seed={args.seed}",
-            "--wandb.enable=false",
+            *compat.train_cli_flags(),
             f"--output_dir={train_dir}",
             *overrides,
         ],

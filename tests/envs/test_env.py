@@ -40,7 +40,7 @@ def test_observation_layout_and_workspace(env):
     obs, info = env.reset(seed=0)
     assert info["is_success"] is False
     assert obs["agent_pos"].shape == (10,) and obs["agent_pos"].dtype == np.float32
-    cloud = obs["environment_state"]
+    cloud = obs["pointcloud"]
     assert cloud.shape == (256, 3) and cloud.dtype == np.float32 and np.isfinite(cloud).all()
     ws = env.sim.task.info.workspace
     assert (cloud >= np.array(ws.low) - 1e-6).all() and (cloud <= np.array(ws.high) + 1e-6).all()
@@ -58,11 +58,11 @@ def test_same_seed_same_scene_and_first_observation(env):
     state = scene_state(env)
     again, _ = env.reset(seed=7)
     np.testing.assert_array_equal(scene_state(env), state)
-    np.testing.assert_array_equal(first["environment_state"], again["environment_state"])
+    np.testing.assert_array_equal(first["pointcloud"], again["pointcloud"])
     np.testing.assert_array_equal(first["agent_pos"], again["agent_pos"])
     other, _ = env.reset(seed=8)
     assert not np.array_equal(scene_state(env), state)
-    assert not np.array_equal(other["environment_state"], first["environment_state"])
+    assert not np.array_equal(other["pointcloud"], first["pointcloud"])
 
 
 def test_torch_cloud_matches_the_reference_reprojection(env):
@@ -86,11 +86,11 @@ def test_the_cloud_leaves_out_the_table(env):
     table fills the cameras' views), and a bad clearance is refused by name."""
     top = env.sim.scene.table_top_z
     obs, _ = env.reset(seed=0)
-    assert obs["environment_state"][:, 2].min() > top + TABLE_CLEARANCE - 1e-6
-    assert env.observation_space["environment_state"].low[:, 2].min() >= top + TABLE_CLEARANCE - 1e-6
+    assert obs["pointcloud"][:, 2].min() > top + TABLE_CLEARANCE - 1e-6
+    assert env.observation_space["pointcloud"].low[:, 2].min() >= top + TABLE_CLEARANCE - 1e-6
     with_table = PandaPointCloudEnv(TASK, num_points=256, table_clearance=None)
     try:
-        cloud = with_table.reset(seed=0)[0]["environment_state"]
+        cloud = with_table.reset(seed=0)[0]["pointcloud"]
         assert (cloud[:, 2] < top + TABLE_CLEARANCE).mean() > 0.5
     finally:
         with_table.close()
@@ -102,7 +102,7 @@ def test_colour_channels(env):
     color_env = PandaPointCloudEnv(TASK, num_points=128, use_color=True)
     try:
         obs, _ = color_env.reset(seed=0)
-        cloud = obs["environment_state"]
+        cloud = obs["pointcloud"]
         assert cloud.shape == (128, 6)
         assert (cloud[:, 3:] >= 0).all() and (cloud[:, 3:] <= 1).all() and cloud[:, 3:].std() > 0.01
     finally:
@@ -115,8 +115,9 @@ def test_bad_actions_raise(env):
     action[0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         env.step(action)
-    with pytest.raises(ValueError, match="10 values"):
-        env.step(np.zeros(7))
+    for shape in ((7,), (2, 5), (10, 1, 1)):  # (2, 5) has 10 values, but is no action
+        with pytest.raises(ValueError, match=r"action must be \(10,\).*got shape"):
+            env.step(np.zeros(shape))
 
 
 def test_holding_the_start_pose_keeps_the_robot_still(env):
@@ -135,10 +136,32 @@ def test_registered_id_makes_a_time_limited_env():
         for _ in range(3):
             obs, _, terminated, truncated, _ = env.step(obs["agent_pos"])
         assert truncated and not terminated
-        frame = env.render()
-        assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8
+        frame = env.render()  # the video camera's view, at the video size
+        assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8
+        assert env.metadata["render_fps"] == 10 and isinstance(env.metadata["render_fps"], int)
     finally:
         env.close()
+
+
+def test_video_frames_in_the_observation_come_first():
+    """LeRobot 0.7 records its videos from the first RGB observation: the video camera's."""
+    env = PandaPointCloudEnv(
+        TASK, cameras=("front",), num_points=32, image_cameras=("front",), image_size=(32, 32),
+        video_size=(48, 64), video_in_observation=True, cloud_key="environment_state",
+    )  # fmt: skip
+    try:
+        obs, _ = env.reset(seed=0)
+        assert list(obs["pixels"]) == [env.video_camera, "front"]
+        assert obs["pixels"][env.video_camera].shape == (48, 64, 3)
+        np.testing.assert_array_equal(obs["pixels"][env.video_camera], env.render())
+        assert obs["environment_state"].shape == (32, 3) and "pointcloud" not in obs
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="also an image camera"):
+        PandaPointCloudEnv(TASK, image_cameras=("overview",), video_in_observation=True)
+    with pytest.raises(ValueError, match="whole number"):
+        PandaPointCloudEnv(TASK, control_hz=7.5)
 
 
 def test_unknown_task_names_the_choices():
@@ -154,7 +177,7 @@ def test_unreachable_target_moves_toward_it_without_crashing(env):
     for _ in range(10):
         obs, *_ = env.step(far)
     moved = obs["agent_pos"][:3]
-    assert np.isfinite(obs["agent_pos"]).all() and np.isfinite(obs["environment_state"]).all()
+    assert np.isfinite(obs["agent_pos"]).all() and np.isfinite(obs["pointcloud"]).all()
     assert moved[0] > start[0] + 0.1  # went as far as it could in that direction
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 pytestmark = pytest.mark.slow
@@ -41,7 +42,7 @@ def test_record_train_and_lerobot_eval(tmp_path):
         [console_script("lerobot-train"),
          "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
-         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", "--wandb.enable=false",
+         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", *compat.train_cli_flags(),
          f"--output_dir={train}"],
         tmp_path,
     )  # fmt: skip
@@ -73,9 +74,10 @@ def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):
         [console_script("lerobot-train"),
          "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
-         "--steps=2", "--batch_size=2", "--save_freq=2", "--num_workers=0", "--wandb.enable=false",
+         "--steps=2", "--batch_size=2", "--save_freq=2", "--num_workers=0",
          "--env.type=panda_pointcloud", f"--env.task={TASK}", f"--env.num_points={N_POINTS}",
-         "--env.cameras=[front]", "--env.episode_length=3", "--eval_freq=2", "--eval.n_episodes=1",
+         "--env.cameras=[front]", "--env.episode_length=3", *compat.train_cli_flags(eval_freq=2),
+         "--eval.n_episodes=1",
          "--eval.batch_size=1", f"--output_dir={out}"],
         tmp_path,
     )  # fmt: skip

@@ -69,7 +69,7 @@ def test_rollout_frames_pair_each_observation_with_the_action_taken(tmp_path):
         frames, success = record.rollout_expert(env, 0)
         first, _ = env.reset(seed=0)
         np.testing.assert_array_equal(frames[0]["observation.state"], first["agent_pos"])
-        np.testing.assert_array_equal(frames[0]["observation.pointcloud"], first["environment_state"])
+        np.testing.assert_array_equal(frames[0]["observation.pointcloud"], first["pointcloud"])
         assert success and all(f["action"].shape == (10,) for f in frames)
     finally:
         env.close()

@@ -1,0 +1,103 @@
+"""Everything that differs between the LeRobot lines this plugin supports, in one place.
+
+Supported: **0.7.x** (the primary line, Python >= 3.12), **0.6.x** (Python >= 3.12) and
+**0.4.4** (the newest for Python 3.10/3.11). The rest of the package asks this module instead
+of checking versions itself:
+
+- :data:`LINE` names the installed line (``"0.4"``, ``"0.6"`` or ``"0.7"``);
+- :data:`ENV_CLOUD_KEY`: the key under which our environments emit the point cloud so that
+  ``lerobot-eval`` hands it to the policy (0.4.4 keeps only four known keys, so the cloud
+  travels as ``environment_state``; 0.6+ forward any array key as ``observation.<key>``);
+- :func:`train_cli_flags`: lerobot-train's flags for periodic evaluation and for turning
+  experiment tracking off (``--eval_freq`` / ``--wandb.*`` on 0.4.4, ``--env_eval_freq`` and
+  ``--wandb.*`` on 0.6, ``--env_eval_freq`` and ``--trackio.*`` on 0.7);
+- :func:`slow_chunk_query`: LeRobot's multi-frame dataset query where it still fetches whole
+  rows (0.4.4 and 0.6.x; 0.7 reads single columns itself), for ``PFM_FAST_DATASET``;
+- :func:`gym_sim_settings`: the simulator description 0.7's ``make_env`` builds envs from.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import lerobot
+from packaging.version import Version
+
+LEROBOT_VERSION = Version(lerobot.__version__)
+SUPPORTED_LINES = ("0.4", "0.6", "0.7")
+
+
+def _line(version: Version) -> str:
+    if version >= Version("0.7"):
+        return "0.7"
+    if version >= Version("0.6"):
+        return "0.6"
+    return "0.4"
+
+
+LINE = _line(LEROBOT_VERSION)
+if not (LEROBOT_VERSION == Version("0.4.4") or Version("0.6") <= LEROBOT_VERSION < Version("0.8")):
+    logging.warning(
+        "lerobot %s is not a supported line (0.4.4, 0.6.x, 0.7.x); treating it as %s.x.",
+        LEROBOT_VERSION,
+        LINE,
+    )
+
+# Where the env puts its cloud (see the module docstring); the policy reads it from
+# ``observation.<ENV_CLOUD_KEY>`` (``observation.pointcloud`` on 0.6+).
+ENV_CLOUD_KEY = "environment_state" if LINE == "0.4" else "pointcloud"
+# 0.7's lerobot-eval makes videos from the first RGB observation; earlier lines call render().
+VIDEO_FROM_OBSERVATION = LINE == "0.7"
+
+
+def train_cli_flags(eval_freq: int | None = None) -> list[str]:
+    """lerobot-train flags that turn experiment tracking off and, if given, set the periodic
+    evaluation's frequency in steps (0 turns it off)."""
+    tracking = "--trackio.enable=false" if LINE == "0.7" else "--wandb.enable=false"
+    if eval_freq is None:
+        return [tracking]
+    freq = "--eval_freq" if LINE == "0.4" else "--env_eval_freq"
+    return [tracking, f"{freq}={eval_freq}"]
+
+
+def slow_chunk_query() -> tuple[type, str] | None:
+    """(class, attribute holding the dataset metadata) whose ``_query_hf_dataset`` reads whole
+    rows for a column query (LeRobot #2895), or None where LeRobot reads single columns."""
+    if LINE == "0.4":
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        return LeRobotDataset, "meta"
+    if LINE == "0.6":
+        from lerobot.datasets.dataset_reader import DatasetReader
+
+        return DatasetReader, "_meta"
+    return None
+
+
+def gym_sim_settings(
+    gym_id: str,
+    gym_kwargs: dict[str, Any],
+    task: str,
+    fps: float,
+    control_mode: str,
+    semantics: str,
+    state_names: tuple[str, ...],
+    action_names: tuple[str, ...],
+) -> dict[str, Any]:
+    """0.7's ``EnvConfig.sim_settings()``: a Gymnasium env built by ``gym.make(gym_id, **gym_kwargs)``,
+    with its control mode and the names of its state and action components."""
+    return {
+        "type": "gym",
+        "task": task,
+        "fps": fps,
+        "control_mode": control_mode,
+        "semantics": semantics,
+        "state_names": state_names,
+        "action_names": action_names,
+        "kwargs": {
+            "gym_id": gym_id,
+            "gym_kwargs": gym_kwargs,
+            "disable_env_checker": True,
+        },
+    }
