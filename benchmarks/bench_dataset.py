@@ -6,7 +6,9 @@ query against PFM_FAST_DATASET's column queries (lerobot_pointflowmatch/data/col
 Records small datasets in the simulator (with and without the 96 px front image the
 benchmark's image baseline reads), then reads the same samples both ways, alternating the
 two so machine noise hits both alike, on one thread (a data-loader worker). Prints the
-median over repeats and the ratio.
+median over repeats and the ratio, under a header that names the LeRobot version. On LeRobot
+0.7, which reads single columns itself, PFM_FAST_DATASET changes nothing and both columns
+time LeRobot's own query.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path  # noqa: E402
 
 import torch  # noqa: E402
 
+from lerobot_pointflowmatch import compat  # noqa: E402
 from lerobot_pointflowmatch.data import column_queries  # noqa: E402
 from lerobot_pointflowmatch.data.record import record_dataset  # noqa: E402
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig  # noqa: E402
@@ -75,11 +78,13 @@ def main() -> None:
                 lerobot_ms, columns_ms = (statistics.median(times[m]) for m in ("lerobot", "columns"))
                 rows.append((points, "front 96 px" if images else "none", lerobot_ms, columns_ms))
 
+    applies = compat.slow_chunk_query() is not None
     print(
-        f"\nLeRobotDataset samples, {args.task}, horizon {config.horizon}, one thread, "
-        f"median of {args.repeats}"
+        f"\nLeRobotDataset samples, lerobot {compat.LEROBOT_VERSION}, {args.task}, horizon "
+        f"{config.horizon}, one thread, median of {args.repeats}"
+        + ("" if applies else f" ({column_queries.ENV_VAR} does nothing on this line)")
     )
-    print(f"| points | images | LeRobot 0.4.4 (ms) | {column_queries.ENV_VAR}=1 (ms) | speed-up |")
+    print(f"| points | images | LeRobot's query (ms) | {column_queries.ENV_VAR}=1 (ms) | speed-up |")
     print("|---:|---|---:|---:|---:|")
     for points, images, lerobot_ms, columns_ms in rows:
         print(

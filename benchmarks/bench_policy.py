@@ -97,6 +97,7 @@ def diffusion_case(down_dims: tuple[int, ...], horizon: int, batch_size: int, im
         down_dims=down_dims,
         crop_shape=None,
         pretrained_backbone_weights=None,  # no downloads: the backbone starts from random weights
+        use_group_norm=True,  # as on 0.4.4 (LeRobot 0.6+ default to batch norm)
     )
     config.input_features = {
         "observation.state": PolicyFeature(FeatureType.STATE, (10,)),

@@ -11,6 +11,7 @@ OMP_NUM_THREADS=1 lerobot-train --policy.type=pointflowmatch \
 
 # With periodic evaluation in the simulator:
 #   ... --env.type=panda_pointcloud --env.task=open_drawer --env.num_points=256 \
-#       --eval_freq=500 --eval.n_episodes=10 --eval.batch_size=1
+#       --env_eval_freq=500 --eval.n_episodes=10 --eval.batch_size=1   (LeRobot 0.4.4: --eval_freq)
+# LeRobot 0.7 logs to trackio by default; add --trackio.enable=false to turn it off.
 # The paper's sizes (for a GPU):
 #   lerobot-train --config_path=configs/paper.json --dataset.repo_id=... --policy.device=cuda

@@ -299,3 +299,16 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
     assert sorted(p.relative_to(source) for p in source.rglob("*")) == before  # nothing written there
     with pytest.raises(SystemExit, match="trainings_from"):  # the run dir is bound to its source
         benchmark.main(report_only)
+
+
+def test_the_image_baseline_trains_alike_on_every_lerobot_line(tmp_path):
+    """LeRobot 0.6+ default diffusion to ImageNet weights (a download) and batch norm; the
+    benchmark asks every line for random weights and group norm, 0.4.4's defaults."""
+    from lerobot_pointflowmatch.scripts import benchmark
+    from lerobot_pointflowmatch.scripts.benchmark_budgets import METHODS
+
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    method = next(m for m in METHODS.values() if m.policy_type == "diffusion")
+    command = benchmark.train_command(settings, method, "close_door", 0, tmp_path / "d", tmp_path / "o")
+    assert "--policy.pretrained_backbone_weights=null" in command
+    assert "--policy.use_group_norm=true" in command

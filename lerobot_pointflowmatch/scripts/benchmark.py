@@ -207,6 +207,11 @@ def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
     ]  # fmt: skip
 
 
+# LeRobot's diffusion as every supported line trains it the same way: a ResNet-18 from random
+# weights (0.6+ default to ImageNet weights, a download) with group norm (0.6+ default to batch norm).
+IMAGE_BASELINE_FLAGS = ("--policy.pretrained_backbone_weights=null", "--policy.use_group_norm=true")
+
+
 def train_command(
     settings: dict, method: Method, task: str, seed: int, data_dir: Path, out: Path
 ) -> list[str]:
@@ -218,7 +223,7 @@ def train_command(
             *settings["pfm_flags"],
         ]
     else:
-        policy = [f"--policy.type={method.policy_type}", *settings["diffusion_flags"]]
+        policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings["diffusion_flags"]]
     return [
         console_script("lerobot-train"),
         *policy,
