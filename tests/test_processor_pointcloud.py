@@ -162,6 +162,47 @@ def test_max_depth_drops_far_returns():
     assert int(torch.isfinite(near).all(-1).sum()) == int(((depth > 0) & (depth <= 0.9)).sum()) > 0
 
 
+def test_min_depth_drops_near_returns_such_as_lerobot_videos_no_return_value():
+    depth = scene_observation()["observation.depth.cam0"]
+    obs = {"observation.depth.cam0": torch.where(depth > 0, depth, torch.full_like(depth, 0.01))}
+    kept = DepthToPointCloudStep(cameras=[depth_camera(0)], min_depth=0.011).observation(obs)[KEY]
+    assert int(torch.isfinite(kept).all(-1).sum()) == int((depth > 0).sum()) > 0
+    clamped = DepthToPointCloudStep(cameras=[depth_camera(0)]).observation(dict(obs))[KEY]
+    assert bool(torch.isfinite(clamped).all())  # without it, "no return" became points 1 cm away
+
+
+def test_lerobot_depth_images_carry_a_channel_dim():
+    """LeRobot 0.6+ give depth images as (..., 1, H, W): the same cloud as (..., H, W)."""
+    plain = scene_observation((2, 3))
+    with_channel = {k: v.unsqueeze(-3) for k, v in plain.items() if "depth" in k}
+    cameras = [depth_camera(0, depth_channel=True), depth_camera(1, depth_channel=True)]
+    got = DepthToPointCloudStep(cameras=cameras).observation(with_channel)[KEY]
+    expected = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(plain)[KEY]
+    assert got.shape == (2, 3, 2 * SIZE * SIZE, 3)
+    torch.testing.assert_close(got, expected, equal_nan=True)
+    with pytest.raises(ValueError, match=r"must be \(\.\.\., 1, H, W\) \(depth_channel\)"):
+        DepthToPointCloudStep(cameras=cameras).observation(plain)
+
+
+def test_the_config_reads_a_lerobot_depth_feature_as_channel_first():
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_pointflowmatch import PointFlowMatchConfig
+    from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
+
+    config = PointFlowMatchConfig(
+        cloud=PointCloudProcessingConfig(cameras=[depth_camera(0), depth_camera(1)], num_points=32)
+    )
+    config.input_features = {
+        "observation.state": PolicyFeature(FeatureType.STATE, (10,)),
+        "observation.depth.cam0": PolicyFeature(FeatureType.VISUAL, (1, SIZE, SIZE)),  # LeRobot 0.6+
+        "observation.depth.cam1": PolicyFeature(FeatureType.STATE, (SIZE, SIZE)),  # a numeric feature
+    }
+    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
+    config.validate_features()
+    assert [c.depth_channel for c in config.cloud.cameras] == [True, False]
+
+
 def test_colour_stays_with_its_pixel_channel_last_or_first():
     obs = scene_observation((3,))
     last = DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(dict(obs))[KEY]

@@ -26,7 +26,11 @@ class EmptyPointCloudError(ValueError):
 
 
 def depth_to_points(
-    depth: Tensor, intrinsics: Tensor, cam_to_world: Tensor, max_depth: float | None = None
+    depth: Tensor,
+    intrinsics: Tensor,
+    cam_to_world: Tensor,
+    max_depth: float | None = None,
+    min_depth: float | None = None,
 ) -> tuple[Tensor, Tensor]:
     """Back-project metric depth images to world-frame points (OpenCV camera convention).
 
@@ -39,6 +43,8 @@ def depth_to_points(
         intrinsics: (B, V, 3, 3) or (V, 3, 3) pinhole matrices.
         cam_to_world: (B, V, 4, 4) or (V, 4, 4) camera-to-world transforms.
         max_depth: drop returns farther than this (metres).
+        min_depth: drop returns this near or nearer (metres): depth stored as LeRobot video
+            comes back clamped to its ``video.depth_min`` (0.01 m) where there was no return.
     Returns:
         points (B, V*H*W, 3) in the world frame (invalid rows are 0) and valid (B, V*H*W).
     """
@@ -59,6 +65,8 @@ def depth_to_points(
     valid = torch.isfinite(depth) & (depth > 0)
     if max_depth is not None:
         valid &= depth <= max_depth
+    if min_depth is not None:
+        valid &= depth > min_depth
     z = torch.where(valid, depth, torch.zeros_like(depth))
     rows = torch.arange(h, device=depth.device, dtype=depth.dtype).view(1, 1, h, 1)
     cols = torch.arange(w, device=depth.device, dtype=depth.dtype).view(1, 1, 1, w)

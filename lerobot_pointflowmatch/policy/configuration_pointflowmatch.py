@@ -277,6 +277,17 @@ class PointFlowMatchConfig(PreTrainedConfig):
                 f"PointFlowMatch needs '{OBS_STATE}' of shape (S,) among the inputs; got {available} "
                 f"(shape {None if state is None else tuple(state.shape)})."
             )
+        for camera in self.cloud.cameras:
+            depth = inputs.get(camera.depth_key)
+            if (
+                depth is not None
+                and len(depth.shape) == 3
+                and depth.shape[0] == 1
+                and not camera.depth_channel
+            ):
+                # A LeRobot 0.6+ depth image feature (is_depth_map): (1, H, W) per frame.
+                logging.info("PointFlowMatch reads '%s' as (1, H, W) depth images.", camera.depth_key)
+                camera.depth_channel = True
         cloud = inputs.get(self.pointcloud_key)
         if cloud is None and self.cloud.cameras:
             # Built from depth by the pre-processor (a dataset of depth images).

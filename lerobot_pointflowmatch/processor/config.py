@@ -39,6 +39,9 @@ class PointCloudProcessingConfig:
             the observation carries a cloud.
         depth_scale: metres per depth unit (1 for metres, 0.001 for millimetres).
         max_depth: metres; farther depth returns are dropped.
+        min_depth: metres; depth returns this near or nearer are dropped. For depth that
+            LeRobot 0.6+ stored as video, set it just above the dataset's ``video.depth_min``
+            (0.01 m by default), where pixels without a return come back.
         source_keys: keys a ready cloud may arrive under besides the policy's
             ``pointcloud_key`` (lerobot-eval 0.4.4 passes an env's cloud as
             ``observation.environment_state``).
@@ -56,6 +59,7 @@ class PointCloudProcessingConfig:
     cameras: list[DepthCamera] = field(default_factory=list)
     depth_scale: float = 1.0
     max_depth: float | None = None
+    min_depth: float | None = None
     source_keys: tuple[str, ...] = ("observation.environment_state",)
     crop_low: tuple[float, float, float] | None = None
     crop_high: tuple[float, float, float] | None = None
@@ -100,6 +104,13 @@ class PointCloudProcessingConfig:
                 )
         if self.depth_scale <= 0:
             out.append(f"cloud.depth_scale={self.depth_scale} must be > 0 (metres per depth unit).")
+        if self.min_depth is not None and not (
+            self.min_depth >= 0 and (self.max_depth is None or self.min_depth < self.max_depth)
+        ):
+            out.append(
+                f"cloud.min_depth={self.min_depth} must be >= 0 metres and below "
+                f"cloud.max_depth={self.max_depth}."
+            )
         resizing = [
             name
             for name, on in (
@@ -132,6 +143,7 @@ def pointcloud_steps(config: PointCloudProcessingConfig, key: str, use_color: bo
                 cameras=list(config.cameras),
                 depth_scale=config.depth_scale,
                 max_depth=config.max_depth,
+                min_depth=config.min_depth,
                 use_color=use_color,
                 output_key=key,
             )

@@ -130,9 +130,10 @@ class DepthCamera:
     """One depth camera of :class:`DepthToPointCloudStep`.
 
     Attributes:
-        depth_key: observation key of its depth image (..., H, W): metric depth in units of
-            the step's ``depth_scale`` (float metres, uint16 millimetres, ...). 0, NaN, inf
-            and returns beyond ``max_depth`` count as no return.
+        depth_key: observation key of its depth image (..., H, W), or (..., 1, H, W) with
+            ``depth_channel``: metric depth in units of the step's ``depth_scale`` (float
+            metres, uint16 millimetres, ...). 0, NaN, inf and returns beyond ``max_depth`` or
+            at ``min_depth`` and nearer count as no return.
         intrinsics: 3x3 pinhole matrix (OpenCV: x right, y down, z forward), or None to read
             it from ``intrinsics_key`` at every call.
         cam_to_world: 4x4 camera-to-world transform, or None to read it from
@@ -140,6 +141,9 @@ class DepthCamera:
         intrinsics_key, cam_to_world_key: observation keys of (..., 3, 3) / (..., 4, 4).
         color_key: observation key of its RGB image, (..., H, W, 3) or (..., 3, H, W), uint8
             or float in [0, 1]; needed for every camera when the step keeps colour.
+        depth_channel: the depth carries a channel dim of size 1 before (H, W), as LeRobot
+            0.6+ depth image features do ((1, H, W) per frame, ``is_depth_map``). The policy
+            config sets it when the dataset's feature has that shape.
     """
 
     depth_key: str
@@ -148,6 +152,7 @@ class DepthCamera:
     intrinsics_key: str | None = None
     cam_to_world_key: str | None = None
     color_key: str | None = None
+    depth_channel: bool = False
 
     def __post_init__(self) -> None:
         if self.intrinsics is None and not self.intrinsics_key:
@@ -176,6 +181,7 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
         cameras: the cameras (dicts with the fields of :class:`DepthCamera` in saved configs).
         depth_scale: metres per depth unit (1 for metres, 0.001 for millimetres).
         max_depth: metres; farther returns are dropped (None keeps all).
+        min_depth: metres; returns at this depth or nearer are dropped (None keeps all).
         use_color: append rgb in [0, 1] from each camera's ``color_key``.
         output_key: where the merged cloud goes.
     """
@@ -183,6 +189,7 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
     cameras: list[DepthCamera] = field(default_factory=list)
     depth_scale: float = 1.0
     max_depth: float | None = None
+    min_depth: float | None = None
     use_color: bool = False
     output_key: str = OBS_POINTCLOUD
 
@@ -210,6 +217,13 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
         clouds, valids, lead = [], [], None
         for camera in self.cameras:
             depth = torch.as_tensor(observation[camera.depth_key])
+            if camera.depth_channel:
+                if depth.ndim < 3 or depth.shape[-3] != 1:
+                    raise ValueError(
+                        f"depth '{camera.depth_key}' must be (..., 1, H, W) (depth_channel), got shape "
+                        f"{tuple(depth.shape)}."
+                    )
+                depth = depth.squeeze(-3)
             if depth.ndim < 2:
                 raise ValueError(
                     f"depth '{camera.depth_key}' must be (..., H, W), got shape {tuple(depth.shape)}."
@@ -229,7 +243,7 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
             extrinsics = self._matrix(
                 observation, camera.cam_to_world, camera.cam_to_world_key, 4, batch, camera
             )
-            points, valid = pc.depth_to_points(depth, intrinsics, extrinsics, self.max_depth)
+            points, valid = pc.depth_to_points(depth, intrinsics, extrinsics, self.max_depth, self.min_depth)
             if self.use_color:
                 points = torch.cat(
                     [points, self._colors(observation[camera.color_key], camera, batch, h, w)], -1
@@ -285,6 +299,7 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
             "cameras": [asdict(c) for c in self.cameras],
             "depth_scale": self.depth_scale,
             "max_depth": self.max_depth,
+            "min_depth": self.min_depth,
             "use_color": self.use_color,
             "output_key": self.output_key,
         }
