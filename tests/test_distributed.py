@@ -66,7 +66,9 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
         ],
         cwd=tmp_path,
     )
-    assert re.search(r"Effective batch size: 4 x 2 = 8", log), "did not run two processes"
+    # "4 x 2 = 8" on LeRobot 0.4.4 and 0.6, "4 x 2 dp workers x 1 grad accum = 8" on 0.7.
+    two_processes = r"Effective batch size: 4 x 2 (dp workers x 1 grad accum )?= 8"
+    assert re.search(two_processes, log), "did not run two processes"
     checkpoints = out / "checkpoints"
     first = weights(checkpoints / "000012" / "pretrained_model")
     assert int(first["ema_num_updates"]) == 12  # EMA updated once per optimizer step, not per process
@@ -79,7 +81,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
         ],
         cwd=tmp_path,
     )
-    assert "Effective batch size: 4 x 2 = 8" in log
+    assert re.search(two_processes, log)
     resumed = weights(checkpoints / "000018" / "pretrained_model")
     assert int(resumed["ema_num_updates"]) == 18
     assert resumed.keys() == first.keys()
