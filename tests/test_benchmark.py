@@ -9,6 +9,7 @@ import subprocess
 
 import pytest
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.scripts import benchmark, benchmark_budgets, benchmark_report, quickstart
 from lerobot_pointflowmatch.scripts.quickstart import console_script
 
@@ -245,6 +246,8 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     kwargs = benchmark.evaluation_env(recording, images=False)
     assert kwargs["table_clearance"] is None and kwargs["camera_size"] == (96, 96)
     assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"
+    # Where this LeRobot line's preprocess_observation passes the cloud on (the latency probe).
+    assert kwargs["cloud_key"] == compat.ENV_CLOUD_KEY
 
 
 def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing_there(tmp_path):
@@ -312,3 +315,26 @@ def test_the_image_baseline_trains_alike_on_every_lerobot_line(tmp_path):
     command = benchmark.train_command(settings, method, "close_door", 0, tmp_path / "d", tmp_path / "o")
     assert "--policy.pretrained_backbone_weights=null" in command
     assert "--policy.use_group_norm=true" in command
+
+
+def test_the_latency_probes_observation_carries_the_cloud_on_this_lerobot_line():
+    """measure_latency converts the env's observation with LeRobot's preprocess_observation,
+    which on 0.4.4 drops every key but four: the cloud must come through it."""
+    import numpy as np
+    from lerobot.envs.utils import preprocess_observation
+
+    from lerobot_pointflowmatch.envs.registration import make_panda_env
+    from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
+
+    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    recording = benchmark.budget_recording(settings, "close_door")
+    env = make_panda_env(**benchmark.evaluation_env(recording, images=False))
+    try:
+        obs, _ = env.reset(seed=0)
+    finally:
+        env.close()
+    converted = preprocess_observation({k: np.asarray(v)[None] for k, v in obs.items()})
+    accepted = {"observation.pointcloud", *PointCloudProcessingConfig().source_keys}
+    cloud_keys = accepted & set(converted)
+    assert cloud_keys, f"no cloud among {sorted(converted)}"
+    assert converted[cloud_keys.pop()].shape == (1, recording["num_points"], 3)

@@ -252,8 +252,10 @@ def budget_recording(settings: dict, task: str) -> dict:
 
 
 def evaluation_env(recording: dict, images: bool) -> dict:
-    """``make_panda_env`` arguments rebuilding a recording's env (``images``: with its RGB images)."""
+    """``make_panda_env`` arguments rebuilding a recording's env (``images``: with its RGB images),
+    its cloud where this LeRobot line's ``preprocess_observation`` passes it on."""
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in recording.items()}
+    kwargs["cloud_key"] = compat.ENV_CLOUD_KEY
     if not images:
         kwargs["image_cameras"] = ()
     return kwargs
