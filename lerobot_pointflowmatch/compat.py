@@ -25,7 +25,6 @@ import lerobot
 from packaging.version import Version
 
 LEROBOT_VERSION = Version(lerobot.__version__)
-SUPPORTED_LINES = ("0.4", "0.6", "0.7")
 
 
 def _line(version: Version) -> str:
