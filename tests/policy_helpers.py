@@ -17,8 +17,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
 from lerobot_pointflowmatch import make_pointflowmatch_pre_post_processors as make_processors
+from lerobot_pointflowmatch.cli import console_script
 from lerobot_pointflowmatch.data.synthetic import synthetic_episode
-from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 N_POINTS = 128
 

@@ -10,8 +10,11 @@ import subprocess
 import pytest
 
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.scripts import benchmark, benchmark_budgets, benchmark_report, quickstart
-from lerobot_pointflowmatch.scripts.quickstart import console_script
+from lerobot_pointflowmatch.benchmarking import budgets as benchmark_budgets
+from lerobot_pointflowmatch.benchmarking import report as benchmark_report
+from lerobot_pointflowmatch.benchmarking import runner
+from lerobot_pointflowmatch.cli import console_script
+from lerobot_pointflowmatch.scripts import benchmark, quickstart
 
 TASKS = ["close_door", "open_box"]
 
@@ -31,7 +34,7 @@ def fake_results() -> dict:
                         for k in (1, 2, 4)
                     }
                 runs.setdefault(task, {}).setdefault(method.name, {})[str(seed)] = entry
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "cpu"]))
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "cpu"]))
     settings |= {"tasks": TASKS, "seeds": [0, 1], "ks": [1, 2, 4]}
     machine = {
         "cpu": "Test CPU",
@@ -130,7 +133,7 @@ def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):
         benchmark.main(["--budget", "ci", "--output-dir", str(run_dir)])
     with pytest.raises(SystemExit, match="not a pfm-benchmark run"):
         benchmark.main(["--budget", "ci", "--resume", "--output-dir", str(run_dir)])
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
     (run_dir / "benchmark.json").write_text(json.dumps(settings))
     with pytest.raises(SystemExit, match="different budget"):
         benchmark.main(["--budget", "ci", "--resume", "--steps", "7", "--output-dir", str(run_dir)])
@@ -146,8 +149,8 @@ def test_each_training_records_the_commit_that_made_it(tmp_path):
         if commit:
             (run / "train.commit").write_text(commit)
     (tmp_path / "close_door" / "pfm_cfm" / "a" / "eval.commit").write_text("zzz\n")  # not a training
-    assert benchmark.run_commits(tmp_path) == {"abc1234": 2, "unknown": 1, "def5678+changes": 1}
-    assert (benchmark.code_commit() or "").split("+")[0].isalnum()  # this checkout's, when in git
+    assert runner.run_commits(tmp_path) == {"abc1234": 2, "unknown": 1, "def5678+changes": 1}
+    assert (runner.code_commit() or "").split("+")[0].isalnum()  # this checkout's, when in git
 
     markdown = benchmark_report.render_markdown(fake_results())
     assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
@@ -182,7 +185,7 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     commands = [line.split()[0] for line in markdown.splitlines() if line.startswith(("pfm-", "lerobot-"))]
     assert commands.count("lerobot-train") == 2 and commands.count("lerobot-eval") == 4  # cfm: default, 1, 2
     commit = (runs / "close_door" / "pfm_cfm" / "seed0" / "train.commit").read_text().strip()
-    assert commit == (benchmark.code_commit() or "unknown") and f"{commit} (2)" in markdown
+    assert commit == (runner.code_commit() or "unknown") and f"{commit} (2)" in markdown
     saved = json.loads((runs / "results.json").read_text())["runs"]["close_door"]
     assert set(saved["pfm_cfm"]["0"]["k"]) == {"1", "2"}
     assert saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
@@ -201,7 +204,7 @@ def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
     with pytest.raises(SystemExit, match="--report-only needs --resume"):
         benchmark.main(["--budget", "ci", "--report-only", "--output-dir", str(run_dir)])
     run_dir.mkdir()
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
     (run_dir / "benchmark.json").write_text(json.dumps(settings))
     args = ["--budget", "ci", "--resume", "--report-only", "--output-dir", str(run_dir)]
     benchmark.main([*args, "--results", str(results_md), "--note", "Two jobs shared the CPU."])
@@ -217,9 +220,9 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     (lerobot-eval, latency, chance level) rebuilds the env they were recorded with."""
     from lerobot_pointflowmatch.data.recording_settings import RECORDING_FILE, write_recording_settings
 
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
-    bench = benchmark.Benchmark(settings, tmp_path)
-    budget = benchmark.budget_recording(settings, "close_door")
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    bench = runner.Benchmark(settings, tmp_path)
+    budget = runner.budget_recording(settings, "close_door")
     assert budget["num_points"] == 64 and budget["cameras"] == ["front"] and budget["image_size"] == [64, 64]
 
     # No recording file (demos from before pfm-record wrote it): what this code's pfm-record records.
@@ -239,11 +242,11 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     checkpoint = tmp_path / "checkpoint"
     for name, images in (("pfm_cfm", False), ("diffusion_images", True)):
         method = benchmark_budgets.METHODS[name]
-        command = benchmark.eval_command(settings, method, recording, checkpoint, tmp_path / "eval", k=2)
+        command = runner.eval_command(settings, method, recording, checkpoint, tmp_path / "eval", k=2)
         assert "--env.table_clearance=null" in command and "--env.camera_height=96" in command
         assert "--env.episode_length=10" in command and "--policy.num_inference_steps=2" in command
         assert ("--env.image_cameras=[front]" in command) == images
-    kwargs = benchmark.evaluation_env(recording, images=False)
+    kwargs = runner.evaluation_env(recording, images=False)
     assert kwargs["table_clearance"] is None and kwargs["camera_size"] == (96, 96)
     assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"
     # Where this LeRobot line's preprocess_observation passes the cloud on (the latency probe).
@@ -257,13 +260,11 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
     with pytest.raises(SystemExit, match="not a pfm-benchmark run"):
         run_dir.mkdir()
         (run_dir / "benchmark.json").write_text(
-            json.dumps(benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"])))
+            json.dumps(runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"])))
         )
         benchmark.main([*common, "--output-dir", str(run_dir), "--trainings-from", str(source)])
     source.mkdir()
-    trained = benchmark.resolve_settings(
-        benchmark.build_parser().parse_args(["--budget", "ci", "--steps", "7"])
-    )
+    trained = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci", "--steps", "7"]))
     (source / "benchmark.json").write_text(json.dumps(trained))
     with pytest.raises(SystemExit, match=r"another budget \(steps: \[7\] there, \[3\] here\)"):
         benchmark.main([*common, "--output-dir", str(run_dir), "--trainings-from", str(source)])
@@ -275,7 +276,7 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
     run_dir = tmp_path / "eval5"
     run_dir.mkdir()
     args = ["--budget", "ci", "--methods", "pfm_cfm", "--eval-episodes", "5", "--ks"]
-    settings = benchmark.resolve_settings(
+    settings = runner.resolve_settings(
         benchmark.build_parser().parse_args([*args, "--trainings-from", str(source)])
     )
     assert settings["ks"] == [] and settings["eval_episodes"] == 5
@@ -307,12 +308,11 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
 def test_the_image_baseline_trains_alike_on_every_lerobot_line(tmp_path):
     """LeRobot 0.6+ default diffusion to ImageNet weights (a download) and batch norm; the
     benchmark asks every line for random weights and group norm, 0.4.4's defaults."""
-    from lerobot_pointflowmatch.scripts import benchmark
-    from lerobot_pointflowmatch.scripts.benchmark_budgets import METHODS
+    from lerobot_pointflowmatch.benchmarking.budgets import METHODS
 
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
     method = next(m for m in METHODS.values() if m.policy_type == "diffusion")
-    command = benchmark.train_command(settings, method, "close_door", 0, tmp_path / "d", tmp_path / "o")
+    command = runner.train_command(settings, method, "close_door", 0, tmp_path / "d", tmp_path / "o")
     assert "--policy.pretrained_backbone_weights=null" in command
     assert "--policy.use_group_norm=true" in command
 
@@ -326,9 +326,9 @@ def test_the_latency_probes_observation_carries_the_cloud_on_this_lerobot_line()
     from lerobot_pointflowmatch.envs.registration import make_panda_env
     from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
 
-    settings = benchmark.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
-    recording = benchmark.budget_recording(settings, "close_door")
-    env = make_panda_env(**benchmark.evaluation_env(recording, images=False))
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    recording = runner.budget_recording(settings, "close_door")
+    env = make_panda_env(**runner.evaluation_env(recording, images=False))
     try:
         obs, _ = env.reset(seed=0)
     finally:

@@ -16,8 +16,8 @@ from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type)
 from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.cli import console_script
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
-from lerobot_pointflowmatch.scripts.quickstart import console_script
 
 pytestmark = pytest.mark.slow
 

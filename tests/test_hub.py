@@ -18,7 +18,7 @@ import pytest
 from hub_server import TOKEN, hub_env, module_hub_env  # noqa: F401  (fixtures)
 
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.scripts.quickstart import console_script
+from lerobot_pointflowmatch.cli import console_script
 
 REPO_ID = "testuser/pfm-tiny"
 N_POINTS = 64

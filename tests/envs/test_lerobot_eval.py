@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.scripts.quickstart import console_script
+from lerobot_pointflowmatch.cli import console_script
 
 pytestmark = pytest.mark.slow
 TASK = "close_door"

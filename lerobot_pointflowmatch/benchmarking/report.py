@@ -12,7 +12,7 @@ import math
 import statistics
 from pathlib import Path
 
-from lerobot_pointflowmatch.scripts.benchmark_budgets import BUDGETS, METHODS
+from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS
 
 # The paper (Chisari et al., CoRL 2024): RLBench, 8 tasks, 100 episodes x 3 seeds, k = 50.
 # A different benchmark (other tasks, simulator, demos and budget): for reference only.

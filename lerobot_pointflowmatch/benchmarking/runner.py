@@ -1,0 +1,614 @@
+"""The runs behind ``pfm-benchmark`` (:mod:`lerobot_pointflowmatch.scripts.benchmark`): resolve a
+budget into settings, build each CLI command (pfm-record, lerobot-train, lerobot-eval), run and
+re-use them (:class:`Benchmark`), time one policy call (:func:`measure_latency`) and run the
+chance level (:func:`random_action_success`). The methods and budgets are in
+:mod:`~lerobot_pointflowmatch.benchmarking.budgets`, the report in
+:mod:`~lerobot_pointflowmatch.benchmarking.report`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+from collections import Counter
+from datetime import datetime
+from pathlib import Path
+
+from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.benchmarking.budgets import (
+    BUDGETS,
+    IMAGE_CAMERA,
+    METHODS,
+    Method,
+)
+from lerobot_pointflowmatch.cli import (
+    EVAL_SEED,
+    cli_env,
+    console_script,
+    eval_progress,
+    run_streaming,
+    step,
+    train_progress,
+)
+
+LATENCY_FILE = "latency.json"
+
+
+def resolve_settings(args: argparse.Namespace) -> dict:
+    """The budget preset with the command line's overrides: everything a run depends on."""
+    budget = BUDGETS[args.budget]
+    pick = lambda value, default: default if value is None else value  # noqa: E731
+    settings = {
+        "budget": args.budget,
+        "tasks": list(pick(args.tasks, budget.tasks)),
+        "methods": list(pick(args.methods, METHODS)),
+        "seeds": list(pick(args.seeds, budget.seeds)),
+        "num_episodes": pick(args.num_episodes, budget.num_episodes),
+        "steps": pick(args.steps, budget.steps),
+        "batch_size": pick(args.batch_size, budget.batch_size),
+        "eval_episodes": pick(args.eval_episodes, budget.eval_episodes),
+        "ks": list(pick(args.ks, budget.ks)),
+        "points": pick(args.points, budget.points),
+        "cameras": list(budget.cameras) if budget.cameras else None,
+        "image_camera": IMAGE_CAMERA,
+        "image_size": budget.image_size,
+        "episode_length": pick(args.episode_length, budget.episode_length),
+        "num_workers": pick(args.num_workers, budget.num_workers),
+        "threads": args.threads,
+        "device": args.device,
+        "latency_repeats": budget.latency_repeats,
+        "pfm_flags": list(budget.pfm_flags),
+        "diffusion_flags": list(budget.diffusion_flags),
+        "eval_seed": EVAL_SEED,
+        "trainings_from": str(args.trainings_from) if args.trainings_from else None,
+    }
+    return settings
+
+
+# The settings a finished sub-run depends on: a resumed benchmark must keep them.
+TRAINING_FINGERPRINT = (
+    "num_episodes",
+    "steps",
+    "batch_size",
+    "points",
+    "cameras",
+    "image_size",
+    "pfm_flags",
+    "diffusion_flags",
+)
+FINGERPRINT = (*TRAINING_FINGERPRINT, "eval_episodes", "episode_length", "eval_seed", "trainings_from")
+
+
+def budget_changes(manifest: Path, settings: dict, keys: tuple[str, ...]) -> str | None:
+    """Which of ``keys`` the run of ``manifest`` (its benchmark.json) had otherwise, or None."""
+    before = json.loads(manifest.read_text())
+    changed = [k for k in keys if before.get(k) != settings[k]]
+    if not changed:
+        return None
+    there, here = [before.get(k) for k in changed], [settings[k] for k in changed]
+    return f"{', '.join(changed)}: {there} there, {here} here"
+
+
+def check_trainings_from(settings: dict) -> None:
+    """``--trainings-from``: an earlier pfm-benchmark run with the same training budget."""
+    source = Path(settings["trainings_from"])
+    manifest = source / "benchmark.json"
+    if not manifest.exists():
+        raise SystemExit(f"--trainings-from {source} is not a pfm-benchmark run (no benchmark.json).")
+    changes = budget_changes(manifest, settings, TRAINING_FINGERPRINT)
+    if changes:
+        raise SystemExit(f"--trainings-from {source} was trained with another budget ({changes}).")
+
+
+def available_objectives() -> set[str]:
+    try:
+        from lerobot_pointflowmatch.flows import OBJECTIVES
+    except Exception:  # an objective module being edited may not import
+        return {"cfm"}
+    return set(OBJECTIVES)
+
+
+# ----------------------------------------------------------------------------- commands
+def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
+    size = str(settings["image_size"])
+    return [
+        console_script("pfm-record"),
+        "--task", task,
+        "--num-episodes", str(settings["num_episodes"]),
+        "--root", str(data_dir),
+        "--repo-id", f"local/pfm_{task}",
+        "--points", str(settings["points"]),
+        *(["--cameras", *settings["cameras"]] if settings["cameras"] else []),
+        "--images", settings["image_camera"],
+        "--image-size", size, size,
+    ]  # fmt: skip
+
+
+# LeRobot's diffusion as every supported line trains it the same way: a ResNet-18 from random
+# weights (0.6+ default to ImageNet weights, a download) with group norm (0.6+ default to batch norm).
+IMAGE_BASELINE_FLAGS = ("--policy.pretrained_backbone_weights=null", "--policy.use_group_norm=true")
+
+
+def train_command(
+    settings: dict, method: Method, task: str, seed: int, data_dir: Path, out: Path
+) -> list[str]:
+    steps = settings["steps"]
+    if method.policy_type == "pointflowmatch":
+        policy = [
+            "--policy.type=pointflowmatch",
+            f"--policy.objective={method.objective}",
+            *settings["pfm_flags"],
+        ]
+    else:
+        policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings["diffusion_flags"]]
+    return [
+        console_script("lerobot-train"),
+        *policy,
+        f"--dataset.repo_id=local/pfm_{task}",
+        f"--dataset.root={data_dir}",
+        f"--policy.device={settings['device']}",
+        "--policy.push_to_hub=false",
+        f"--steps={steps}",
+        f"--batch_size={settings['batch_size']}",
+        f"--save_freq={steps}",
+        f"--log_freq={max(1, steps // 10)}",
+        f"--num_workers={settings['num_workers']}",
+        f"--seed={seed}",
+        *compat.train_cli_flags(),
+        f"--output_dir={out}",
+    ]
+
+
+def budget_recording(settings: dict, task: str) -> dict:
+    """The env settings (:func:`resolve_env_settings`) that pfm-record writes for the budget's demos."""
+    from lerobot_pointflowmatch.data.recording_settings import resolve_env_settings
+    from lerobot_pointflowmatch.scripts import record
+
+    args = record.build_parser().parse_args(record_command(settings, task, Path("demos"))[1:])
+    return resolve_env_settings(task, record.env_kwargs(args))
+
+
+def evaluation_env(recording: dict, images: bool) -> dict:
+    """``make_panda_env`` arguments rebuilding a recording's env (``images``: with its RGB images),
+    its cloud where this LeRobot line's ``preprocess_observation`` passes it on."""
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in recording.items()}
+    kwargs["cloud_key"] = compat.ENV_CLOUD_KEY
+    if not images:
+        kwargs["image_cameras"] = ()
+    return kwargs
+
+
+def eval_command(
+    settings: dict, method: Method, recording: dict, checkpoint: Path, out: Path, k: int | None
+) -> list[str]:
+    """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were."""
+    from lerobot_pointflowmatch.data.recording_settings import eval_env_flags
+
+    length = settings["episode_length"]
+    return [
+        console_script("lerobot-eval"),
+        f"--policy.path={checkpoint}",
+        f"--policy.device={settings['device']}",
+        *([f"--policy.num_inference_steps={k}"] if k is not None else []),
+        *eval_env_flags(recording, images=method.images),
+        *([f"--env.episode_length={length}"] if length else []),
+        f"--eval.n_episodes={settings['eval_episodes']}",
+        "--eval.batch_size=1",
+        f"--seed={settings['eval_seed']}",
+        f"--output_dir={out}",
+    ]
+
+
+def shown(command: list[str]) -> str:
+    """The command as a user types it (console scripts by name, paths as given)."""
+    return shlex.join([Path(command[0]).name, *command[1:]])
+
+
+# ----------------------------------------------------------------------------- latency
+def measure_latency(
+    checkpoint: Path, settings: dict, recording: dict, images: bool, k: int | None, repeats: int
+) -> dict:
+    """Median wall time of one policy call on a fixed observation, with an empty action queue.
+
+    The observation is the first one of evaluation episode 0 (``reset(seed=eval_seed)``),
+    converted as lerobot-eval converts it; each call is ``policy.reset()``, the saved
+    pre-processor, ``select_action`` (so the whole chunk is predicted: encoding plus k
+    integration or denoising steps) and the post-processor, after one warm-up call.
+    """
+    import numpy as np
+    import torch
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the env)
+    from lerobot_pointflowmatch.envs.registration import make_panda_env
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(settings["threads"])
+    try:
+        config = PreTrainedConfig.from_pretrained(checkpoint)
+        config.device = settings["device"]
+        if k is not None:
+            config.num_inference_steps = k
+        policy = get_policy_class(config.type).from_pretrained(checkpoint, config=config).eval()
+        pre, post = make_pre_post_processors(
+            config,
+            pretrained_path=str(checkpoint),
+            preprocessor_overrides={"device_processor": {"device": settings["device"]}},
+        )
+        env = make_panda_env(**evaluation_env(recording, images))
+        try:
+            obs, _ = env.reset(seed=settings["eval_seed"])
+            description = env.unwrapped.task_description
+        finally:
+            env.close()
+        batched = {
+            key: (
+                {c: v[None] for c, v in value.items()} if isinstance(value, dict) else np.asarray(value)[None]
+            )
+            for key, value in obs.items()
+        }
+        observation = preprocess_observation(batched) | {"task": [description]}
+
+        def call() -> float:
+            start = time.perf_counter()
+            policy.reset()
+            with torch.inference_mode():
+                post(policy.select_action(pre(dict(observation))))
+            if settings["device"].startswith("cuda"):
+                torch.cuda.synchronize()
+            return time.perf_counter() - start
+
+        call()
+        times = [call() for _ in range(repeats)]
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "latency_ms": 1000 * statistics.median(times),
+        "repeats": repeats,
+        # LeRobot's diffusion: None means all of its num_train_timesteps DDPM steps.
+        "num_inference_steps": getattr(policy.config, "num_inference_steps", None)
+        or getattr(policy.config, "num_train_timesteps", None),
+        "n_action_steps": getattr(policy.config, "n_action_steps", None),
+    }
+
+
+# ----------------------------------------------------------------------------- chance level
+def random_action_success(settings: dict, recording: dict, data_dir: Path, seed: int) -> dict:
+    """Chance level: lerobot-eval's episodes driven by a new random action every tick.
+
+    Episode i starts from ``reset(seed=eval_seed + i)``, as in lerobot-eval. Each tick's action
+    takes xyz uniformly from the box the demos' actions span, a uniformly random rotation
+    and a random gripper opening; the episode succeeds if the task's success rule holds
+    at any tick within the time limit (lerobot-eval counts success the same way). Only the
+    physics runs: nothing is rendered after the reset.
+    """
+    import numpy as np
+
+    from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
+    from lerobot_pointflowmatch.envs.registration import make_panda_env
+
+    stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
+    low, high = np.asarray(stats["min"], dtype=np.float64), np.asarray(stats["max"], dtype=np.float64)
+    env = make_panda_env(**evaluation_env(recording, images=False))
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    try:
+        sim = env.unwrapped.sim
+        limit = settings["episode_length"] or sim.task.info.max_episode_steps
+        successes = 0
+        for episode in range(settings["eval_episodes"]):
+            env.reset(seed=settings["eval_seed"] + episode)
+            for _ in range(limit):
+                action = rng.uniform(low, high)
+                action[3:9] = matrix_to_rot6d(random_rotation(rng))
+                action[9] = rng.uniform()
+                sim.step(action)
+                if sim.is_success():
+                    successes += 1
+                    break
+    finally:
+        env.close()
+    return {
+        "success": 100.0 * successes / settings["eval_episodes"],
+        "n_episodes": settings["eval_episodes"],
+        "eval_seconds": time.perf_counter() - start,
+        "latency_ms": math.nan,
+    }
+
+
+# ----------------------------------------------------------------------------- runs
+def move_aside(path: Path) -> None:
+    """An unfinished sub-run: keep it, under another name, for inspection."""
+    target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
+    path.rename(target)
+    step(f"    moved the unfinished {path} aside to {target.name}")
+
+
+def run_logged(command: list[str], log: Path, settings: dict, show, commands: list[str]) -> float:
+    """Run a CLI (output to ``log``), note its command; returns its seconds."""
+    commands.append(shown(command))
+    (log.parent / f"{log.stem}.command.txt").write_text(shown(command) + "\n")
+    start = time.perf_counter()
+    run_streaming(command, log, cli_env(settings["threads"]), show)
+    seconds = time.perf_counter() - start
+    (log.parent / f"{log.stem}.seconds").write_text(f"{seconds:.1f}\n")
+    # Runs of one --output-dir may span code changes (--resume): the report lists the commits.
+    (log.parent / f"{log.stem}.commit").write_text(f"{code_commit() or 'unknown'}\n")
+    return seconds
+
+
+def previous_command(log: Path) -> str | None:
+    path = log.parent / f"{log.stem}.command.txt"
+    return path.read_text().strip() if path.exists() else None
+
+
+def record_progress(line: str) -> str | None:
+    return line.strip() if "kept " in line or "Error" in line else None
+
+
+class Benchmark:
+    def __init__(self, settings: dict, run_dir: Path, report_only: bool = False):
+        self.settings, self.run_dir, self.report_only = settings, run_dir, report_only
+        self.missing: list[str] = []  # with report_only: the runs not finished
+        self.commands: list[str] = []
+        self.failures: list[str] = []
+        self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
+        # Where the demos and trainings are: this run's, or those of --trainings-from (read only).
+        self.trainings_elsewhere = bool(settings.get("trainings_from"))
+        self.trainings_dir = Path(settings["trainings_from"]) if self.trainings_elsewhere else run_dir
+        path = run_dir / "results.json"
+        self.results = json.loads(path.read_text()) if path.exists() else {}
+        self.results.setdefault("runs", {})
+
+    def save(self) -> None:
+        (self.run_dir / "results.json").write_text(json.dumps(self.results, indent=1))
+
+    def cli(self, command: list[str], log: Path, show, done: Path) -> float | None:
+        """Run unless ``done`` exists (then re-use it); ``None`` on failure."""
+        if done.exists():
+            previous = previous_command(log)
+            if previous:
+                self.commands.append(previous)
+            seconds = log.parent / f"{log.stem}.seconds"
+            return float(seconds.read_text()) if seconds.exists() else math.nan
+        if self.report_only:
+            self.missing.append(str(log.parent / log.stem))
+            return None
+        try:
+            return run_logged(command, log, self.settings, show, self.commands)
+        except SystemExit as error:
+            self.failures.append(str(error))
+            step(f"    FAILED: {error}")
+            return None
+
+    def record(self, task: str) -> Path | None:
+        data_dir = self.trainings_dir / task / "data"
+        done = data_dir / "meta" / "info.json"
+        if self.trainings_elsewhere:  # never record there
+            if not done.exists():
+                self.missing.append(str(data_dir))
+                step(f"{task}: no demos in --trainings-from {self.trainings_dir}; skipped")
+                return None
+            step(f"{task}: re-using the demos at {data_dir} (--trainings-from)")
+        else:
+            if data_dir.exists() and not done.exists() and not self.report_only:
+                move_aside(data_dir)
+            if not done.exists():
+                step(
+                    f"{task}: recording {self.settings['num_episodes']} expert demos "
+                    f"(+ the {IMAGE_CAMERA} image)"
+                )
+            else:
+                step(f"{task}: re-using the demos at {data_dir}")
+            data_dir.parent.mkdir(parents=True, exist_ok=True)
+            log = data_dir.parent / "record.log"
+            seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
+            if seconds is None:
+                return None
+        self.recordings[task] = self.demos_recording(task, data_dir)
+        return data_dir
+
+    def demos_recording(self, task: str, data_dir: Path) -> dict:
+        """How the demos' clouds were made: every evaluation of ``task`` makes its clouds alike.
+
+        Demos re-used with ``--resume`` may come from older code whose defaults (table
+        clearance, camera size, ...) differ from this code's: they are evaluated as recorded,
+        and the difference is reported.
+        """
+        from lerobot_pointflowmatch.data.recording_settings import RECORDING_FILE, read_recording_settings
+
+        budget = budget_recording(self.settings, task)
+        record = read_recording_settings(data_dir)
+        if record is None:  # recorded before pfm-record wrote the file
+            step(f"    {data_dir} has no {RECORDING_FILE}: evaluating as this code's pfm-record records")
+            return budget
+        recorded = record["env"]
+        differ = sorted(k for k in set(budget) | set(recorded) if budget.get(k) != recorded.get(k))
+        if differ:
+            step(
+                f"    NOTE: {task}'s demos were recorded with "
+                + ", ".join(f"{k}={recorded.get(k)!r} (this code: {budget.get(k)!r})" for k in differ)
+                + "; evaluating with the clouds they were recorded with"
+            )
+        return recorded
+
+    def run_method(self, task: str, method: Method, seed: int, data_dir: Path) -> None:
+        settings = self.settings
+        sub = self.run_dir / task / method.name / f"seed{seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        entry = (
+            self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
+        )
+        if method.chance:
+            self.run_chance(task, seed, data_dir, sub, entry)
+            return
+        trained = self.trainings_dir / task / method.name / f"seed{seed}"
+        train_dir = trained / "train"
+        checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+        done = checkpoint / "train_config.json"
+        elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
+        if train_dir.exists() and not done.exists() and not self.report_only and not elsewhere:
+            move_aside(train_dir)
+        where = f"{task} / {method.name} / seed {seed}"
+        if done.exists():
+            doing = "re-using the checkpoint"
+        elif elsewhere:
+            self.missing.append(str(train_dir))
+            step(f"{where}: not trained in --trainings-from {self.trainings_dir}; skipped")
+            return
+        else:
+            doing = "not trained (--report-only)" if self.report_only else "training"
+        step(
+            f"{where}: {doing} ({settings['steps']} steps, batch {settings['batch_size']}; "
+            f"log {trained / 'train.log'})"
+        )
+        recording = self.recordings[task]
+        command = train_command(settings, method, task, seed, data_dir, train_dir)
+        seconds = self.cli(command, trained / "train.log", train_progress, done)
+        if seconds is None:
+            return
+        entry["train_seconds"] = seconds
+        ks = [None] + (settings["ks"] if method.k_sweep else [])
+        for k in ks:
+            name = "eval" if k is None else f"eval_k{k}"
+            eval_dir = sub / name
+            info_path = eval_dir / "eval_info.json"
+            if eval_dir.exists() and not info_path.exists() and not self.report_only:
+                move_aside(eval_dir)
+            label = "default k" if k is None else f"k = {k}"
+            if info_path.exists():
+                doing = "re-using"
+            else:
+                doing = "not evaluated (--report-only)" if self.report_only else "evaluating"
+            step(
+                f"{where}: {doing} ({label}, "
+                f"{settings['eval_episodes']} episodes; log {sub / (name + '.log')})"
+            )
+            command = eval_command(settings, method, recording, checkpoint, eval_dir, k)
+            seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
+            if seconds is None:
+                continue
+            overall = json.loads(info_path.read_text())["overall"]
+            latency_path = eval_dir / LATENCY_FILE
+            if not latency_path.exists():
+                latency = measure_latency(
+                    checkpoint, settings, recording, method.images, k, settings["latency_repeats"]
+                )
+                latency_path.write_text(json.dumps(latency, indent=1))
+            latency = json.loads(latency_path.read_text())
+            result = {
+                "success": overall["pc_success"],
+                "n_episodes": overall["n_episodes"],
+                "avg_sum_reward": overall.get("avg_sum_reward"),
+                "eval_seconds": seconds,
+                **latency,
+            }
+            step(
+                f"    {where} ({label}): success {result['success']:.0f}% of {result['n_episodes']}, "
+                f"{result['latency_ms']:.1f} ms per policy call"
+            )
+            if k is None:
+                entry["main"] = result
+            else:
+                entry.setdefault("k", {})[str(k)] = result
+            self.save()
+
+    def run_chance(self, task: str, seed: int, data_dir: Path, sub: Path, entry: dict) -> None:
+        path = sub / "random_actions.json"
+        where = f"{task} / random actions / seed {seed}"
+        if not path.exists():
+            if self.report_only:
+                self.missing.append(str(path))
+                return
+            step(f"{where}: {self.settings['eval_episodes']} episodes of random actions (chance level)")
+            chance = random_action_success(self.settings, self.recordings[task], data_dir, seed)
+            path.write_text(json.dumps(chance, indent=1))
+        entry["main"] = json.loads(path.read_text())
+        step(f"    {where}: success {entry['main']['success']:.0f}% of {entry['main']['n_episodes']}")
+        self.save()
+
+
+def code_commit() -> str | None:
+    """The package's git commit, ``+changes`` when its files differ from it; None outside git.
+
+    Asked anew for every run, not cached: one benchmark process can outlive a commit.
+    """
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=here, check=True
+        ).stdout.strip()
+        changed = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+            capture_output=True,
+            text=True,
+            cwd=here.parent,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return commit + ("+changes" if changed else "")
+
+
+def run_commits(run_dir: Path) -> Counter:
+    """How many trainings of ``run_dir`` each commit made (``unknown``: runs from before this record)."""
+    trainings = [p.parent for p in run_dir.rglob("train.seconds")]
+    commits = (
+        (d / "train.commit").read_text().strip() if (d / "train.commit").exists() else "unknown"
+        for d in trainings
+    )
+    return Counter(commits)
+
+
+def machine_info(device: str) -> dict:
+    import lerobot
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "gpu": gpu,
+        "device": device,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "lerobot": getattr(lerobot, "__version__", "?"),
+        "platform": platform.platform(),
+        "commit": code_commit(),
+    }
+
+
+# ----------------------------------------------------------------------------- main
+def invocation(argv: list[str] | None) -> str:
+    """The command that regenerates the report from scratch: this one without the flags that
+    only say where an earlier run is or how to write its report."""
+    args, shown_args = list(sys.argv[1:] if argv is None else argv), []
+    while args:
+        arg = args.pop(0)
+        name = arg.split("=", 1)[0]
+        if name in ("--resume", "--report-only"):
+            continue
+        if name in ("--output-dir", "--note"):
+            if "=" not in arg and args:
+                args.pop(0)
+            continue
+        shown_args.append(arg)
+    return shlex.join(["pfm-benchmark", *shown_args])
