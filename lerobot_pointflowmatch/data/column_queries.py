@@ -12,7 +12,7 @@ training waits less on its data loader.
 
 The replacement reads each key from a ``select_columns`` view of the same table (a schema
 projection, no copy) kept per dataset. Samples are identical (tested in
-``tests/test_column_queries.py``). It is applied only when asked (``PFM_FAST_DATASET=1`` in
+``tests/data/test_column_queries.py``). It is applied only when asked (``PFM_FAST_DATASET=1`` in
 the environment when the plugin is imported, or :func:`enable_column_queries`), because it
 changes a method of LeRobot's own class for every policy in the process, and only where
 :func:`lerobot_pointflowmatch.compat.slow_chunk_query` names the slow method (the class that

@@ -3,7 +3,7 @@
 All functions are batched over leading dimensions. Rotation vectors ("rotvec", elements of
 so(3) in the basis of the hat map) have norm in [0, pi] when they come out of :func:`log`.
 Exp and Log are roma's (Rodrigues one way, via unit quaternions the other), which stay
-accurate next to angle 0 and angle pi (``tests/test_so3.py`` checks both against SciPy).
+accurate next to angle 0 and angle pi (``tests/geometry/test_so3.py`` checks both against SciPy).
 """
 
 from __future__ import annotations

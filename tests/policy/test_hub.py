@@ -23,7 +23,7 @@ from lerobot_pointflowmatch.cli import console_script
 REPO_ID = "testuser/pfm-tiny"
 N_POINTS = 64
 TASK = "close_door"
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # --------------------------------------------------------------------------- fast

@@ -15,7 +15,7 @@ from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
 
 pytestmark = pytest.mark.slow
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N_POINTS = 64
 
 
