@@ -1,5 +1,5 @@
-"""A synthetic point-cloud reaching task, for tests and for the quick-start until the
-simulator lands.
+"""A synthetic point-cloud reaching task that needs no simulator: the fast tests train on it
+(``pfm-synthetic`` writes it as a LeRobotDataset).
 
 Scene: a table top (z = 0) and a cube at a random position and yaw. The gripper starts
 at the same pose in every episode, flies to a pre-grasp pose above the cube while
