@@ -28,7 +28,7 @@ def test_lid_stays_where_it_is_left(sim: TaskSim):
     hold = sim.agent_pos()
     for _ in range(20):
         sim.step(hold)
-    assert abs(sim.task.lid_angle(sim.data) - math.radians(40)) < math.radians(1)
+    assert abs(sim.task.joint_value(sim.data) - math.radians(40)) < math.radians(1)
 
 
 def test_expert_lifts_the_lid_by_pinching_the_handle(sim: TaskSim):
@@ -36,6 +36,6 @@ def test_expert_lifts_the_lid_by_pinching_the_handle(sim: TaskSim):
     grasped = False
     for _ in actions:
         # The lid is moved through contact: the pads pinch the handle while it rises.
-        if sim.task.lid_angle(sim.data) > math.radians(10):
+        if sim.task.joint_value(sim.data) > math.radians(10):
             grasped |= {("left_pad", "box_handle"), ("right_pad", "box_handle")} <= robot_contacts(sim)
     assert grasped and sim.is_success()

@@ -1,9 +1,12 @@
 """What every task must satisfy, checked over all registered tasks.
 
 Each task is one articulated object (a root body fixed to the world, one moving part on a
-single limited joint) with a success rule on that joint and a scripted expert. The
-per-task modules (``test_task_<name>.py``) check only what is particular to one task;
-they reuse :func:`robot_contacts`, :func:`expert_rollout` and :func:`expert_contacts` from here.
+single limited joint) with a success rule on that joint and a scripted expert. The joint,
+its travel, its reset range and the success threshold are read from the task's
+declarations (:class:`~lerobot_pointflowmatch.envs.tasks.articulated.Articulation`); the
+checks here test that the built model and the episodes agree with them. The per-task
+modules (``test_task_<name>.py``) check only what is particular to one task; they reuse
+:func:`robot_contacts`, :func:`expert_rollout` and :func:`expert_contacts` from here.
 """
 
 from __future__ import annotations
@@ -18,37 +21,32 @@ import numpy as np
 import pytest
 
 from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
-from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE
+from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE, SceneConfig
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
-from lerobot_pointflowmatch.envs.tasks import (
-    TASKS,
-    close_door,
-    make_task,
-    open_box,
-    open_drawer,
-    unplug_charger,
+from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
+from lerobot_pointflowmatch.envs.tasks.articulated import (
+    HINGE,
+    SLIDE,
+    ArticulatedTask,
+    Articulation,
+    Placement,
+    Threshold,
 )
-from lerobot_pointflowmatch.envs.tasks.base import Task, WaypointExpert
+from lerobot_pointflowmatch.envs.tasks.base import WaypointExpert
 
 CAMERAS = ("left_shoulder", "right_shoulder", "overhead")
 
 
 @dataclass(frozen=True)
 class Case:
-    """What the generic checks need to know about one task.
+    """What the generic checks need to know about one task beyond its declarations.
 
     Joint quantities are in the joint's units: m for a slide, rad for a hinge.
     """
 
     name: str
-    cls: type[Task]
     instruction: str
-    joint_type: mujoco.mjtJoint
-    travel: float  # upper joint limit; the lower one is 0
-    start: tuple[float, float]  # range the joint is reset into
-    threshold: float  # success threshold on the joint
-    success_above: bool  # success when the joint exceeds the threshold (else: falls below it)
     still: float  # how far the joint may move while the robot holds still for 4 s
     point: Callable[[TaskSim], np.ndarray]  # (3,) world point the expert works at
     reach: tuple[float, float, float]  # x low, x high, |y| high of that point (m, world)
@@ -64,58 +62,12 @@ def _root(sim: TaskSim) -> np.ndarray:
 
 # One row per task, fields in the order of :class:`Case`.
 CASES = (
+    Case("open_drawer", "open the drawer", 1e-3, _site("drawer_handle"), (0.45, 0.65, 0.15)),
     Case(
-        "open_drawer",
-        open_drawer.OpenDrawer,
-        "open the drawer",
-        mujoco.mjtJoint.mjJNT_SLIDE,
-        open_drawer.DRAWER_TRAVEL,
-        (0.0, 0.0),
-        open_drawer.SUCCESS_OPENING,
-        True,
-        1e-3,
-        _site("drawer_handle"),
-        (0.45, 0.65, 0.15),
+        "unplug_charger", "unplug the charger from the wall", 1e-3, _site("charger_grasp"), (0.5, 0.65, 0.1)
     ),
-    Case(
-        "unplug_charger",
-        unplug_charger.UnplugCharger,
-        "unplug the charger from the wall",
-        mujoco.mjtJoint.mjJNT_SLIDE,
-        unplug_charger.PLUG_TRAVEL,
-        (0.0, 0.0),
-        unplug_charger.SUCCESS_DISPLACEMENT,
-        True,
-        1e-3,
-        _site("charger_grasp"),
-        (0.5, 0.65, 0.1),
-    ),
-    Case(
-        "close_door",
-        close_door.CloseDoor,
-        "close the door",
-        mujoco.mjtJoint.mjJNT_HINGE,
-        close_door.MAX_ANGLE,
-        close_door.OPEN_RANGE,
-        close_door.SUCCESS_ANGLE,
-        False,
-        math.radians(0.5),
-        _root,
-        (0.4, 0.7, 0.2),
-    ),
-    Case(
-        "open_box",
-        open_box.OpenBox,
-        "open the box",
-        mujoco.mjtJoint.mjJNT_HINGE,
-        open_box.MAX_ANGLE,
-        (0.0, 0.0),
-        open_box.SUCCESS_ANGLE,
-        True,
-        math.radians(0.5),
-        _root,
-        (0.4, 0.7, 0.2),
-    ),
+    Case("close_door", "close the door", math.radians(0.5), _root, (0.4, 0.7, 0.2)),
+    Case("open_box", "open the box", math.radians(0.5), _root, (0.4, 0.7, 0.2)),
 )
 
 
@@ -187,30 +139,38 @@ def _joint(sim: TaskSim) -> float:
     return sim.task.joint.value(sim.data)
 
 
+def _declared(sim: TaskSim) -> Articulation:
+    return sim.task.articulation
+
+
 # ---------------------------------------------------------------------- model
 
 
 def test_registered_and_described(case_sim: tuple[Case, TaskSim]):
     case, _ = case_sim
-    assert TASKS[case.name].endswith(f":{case.cls.__name__}")
     task = make_task(case.name)
-    assert isinstance(task, case.cls)
+    assert isinstance(task, ArticulatedTask)
+    assert f"{type(task).__module__}:{type(task).__name__}" == TASKS[case.name]
     assert task.info.name == case.name
     assert task.info.instruction == case.instruction
     assert 100 <= task.info.max_episode_steps <= 300
     assert (np.array(task.info.workspace.low) < np.array(task.info.workspace.high)).all()
+    art = task.articulation  # the threshold is published to the env under a name with its unit
+    assert task.info.extra == {f"success_{art.quantity}_{art.unit}": art.success.value}
 
 
 def test_object_is_fixed_and_its_part_on_a_damped_limited_joint(case_sim: tuple[Case, TaskSim]):
-    case, sim = case_sim
-    m, task = sim.model, sim.task
+    _, sim = case_sim
+    m, task, art = sim.model, sim.task, _declared(sim)
     root, joint = task.root_id, task.joint
+    assert m.body(art.root).id == root and m.joint(art.joint).id == joint.id
     assert m.body_parentid[root] == 0 and m.body_jntnum[root] == 0  # fixed to the world
     assert m.body_parentid[m.jnt_bodyid[joint.id]] == root  # the moving part hangs off the root
-    assert m.jnt_type[joint.id] == case.joint_type and m.jnt_limited[joint.id]
-    np.testing.assert_allclose(m.jnt_range[joint.id], [0.0, case.travel])
-    assert 0.0 <= case.start[0] <= case.start[1] <= case.travel
-    assert 0.0 < case.threshold < case.travel
+    assert m.jnt_bodyid[joint.id] == task.part_id and m.body_jntnum[task.part_id] == 1
+    assert m.jnt_type[joint.id] == art.kind and m.jnt_limited[joint.id]
+    np.testing.assert_array_equal(m.jnt_range[joint.id], [0.0, art.travel])
+    assert 0.0 <= art.start[0] <= art.start[1] <= art.travel
+    assert 0.0 < art.success.value < art.travel
     assert m.dof_damping[joint.dof_adr] > 0 and m.dof_frictionloss[joint.dof_adr] > 0
     for g in range(m.ngeom):  # primitives the cameras see (depth clouds need group 0 geoms)
         if m.body_rootid[m.geom_bodyid[g]] == root:
@@ -218,9 +178,9 @@ def test_object_is_fixed_and_its_part_on_a_damped_limited_joint(case_sim: tuple[
 
 
 def test_joint_holds_below_its_friction_and_yields_above(case_sim: tuple[Case, TaskSim]):
-    case, sim = case_sim
+    _, sim = case_sim
     m, d, joint = sim.model, sim.data, sim.task.joint
-    toward_success = 1.0 if case.success_above else -1.0
+    toward_success = 1.0 if _declared(sim).success.above else -1.0
     moved = []
     for factor in (0.5, 2.0):  # a generalized force below / above the joint's dry friction
         sim.reset(0)
@@ -236,22 +196,27 @@ def test_joint_holds_below_its_friction_and_yields_above(case_sim: tuple[Case, T
 
 
 def test_not_successful_after_reset(case_sim: tuple[Case, TaskSim]):
-    case, sim = case_sim
+    _, sim = case_sim
+    start = _declared(sim).start
     for seed in (0, 1, 2, 5, 11):
         sim.reset(seed)
-        assert case.start[0] <= _joint(sim) <= case.start[1]
+        assert start[0] <= _joint(sim) <= start[1]
+        assert sim.task.initial_value == _joint(sim)
         assert not sim.is_success()
         assert not robot_contacts(sim), seed
         assert np.all(sim.data.qvel == 0.0)
 
 
 def test_success_threshold_reads_the_joint(case_sim: tuple[Case, TaskSim]):
-    case, sim = case_sim
+    _, sim = case_sim
+    success = _declared(sim).success
     sim.reset(0)
-    past = 1e-3 if case.success_above else -1e-3
-    sim.data.qpos[sim.task.joint.qpos_adr] = case.threshold - past
+    past = 1e-3 if success.above else -1e-3
+    sim.data.qpos[sim.task.joint.qpos_adr] = success.value - past
     assert not sim.is_success()
-    sim.data.qpos[sim.task.joint.qpos_adr] = case.threshold + past
+    sim.data.qpos[sim.task.joint.qpos_adr] = success.value
+    assert not sim.is_success()  # strictly past the threshold
+    sim.data.qpos[sim.task.joint.qpos_adr] = success.value + past
     assert sim.is_success()
 
 
@@ -271,6 +236,23 @@ def test_reset_is_seeded(case_sim: tuple[Case, TaskSim]):
         assert not np.allclose(x, y)
 
 
+def test_placement_follows_the_robot_base(case_sim: tuple[Case, TaskSim]):
+    """Every task places its object relative to ``scene.robot_base``: moving the robot moves
+    the object by the same offset, same seed, same yaw and joint."""
+    _, sim = case_sim
+    offset = np.array([0.07, -0.05])
+    moved = TaskSim(sim.task.info.name, SceneConfig(robot_base=tuple(offset)))
+    root = sim.task.root_id
+    for seed in (0, 3):
+        sim.reset(seed)
+        moved.reset(seed)
+        pos, moved_pos = sim.model.body_pos[root], moved.model.body_pos[moved.task.root_id]
+        np.testing.assert_allclose(moved_pos[:2] - offset, pos[:2], rtol=0, atol=1e-12)
+        assert moved_pos[2] == pos[2] == sim.scene.table_top_z
+        np.testing.assert_array_equal(moved.model.body_quat[moved.task.root_id], sim.model.body_quat[root])
+        assert _joint(moved) == _joint(sim)
+
+
 def test_object_in_workspace_on_the_table_and_in_reach(case_sim: tuple[Case, TaskSim]):
     case, sim = case_sim
     low, high = np.array(sim.task.info.workspace.low), np.array(sim.task.info.workspace.high)
@@ -278,7 +260,7 @@ def test_object_in_workspace_on_the_table_and_in_reach(case_sim: tuple[Case, Tas
         sim.reset(seed)
         x, y, _ = case.point(sim)
         assert case.reach[0] < x < case.reach[1] and abs(y) < case.reach[2], seed
-        for q in (_joint(sim), 0.0, case.travel):  # as reset, and at both joint limits
+        for q in (_joint(sim), 0.0, _declared(sim).travel):  # as reset, and at both joint limits
             sim.data.qpos[sim.task.joint.qpos_adr] = q
             mujoco.mj_forward(sim.model, sim.data)
             corners = _object_corners(sim)
@@ -339,7 +321,8 @@ def test_expert_succeeds(case_sim: tuple[Case, TaskSim], seed: int):
     success, ticks = sim.run_expert(seed)
     assert success, f"{case.name} seed {seed}: joint at {_joint(sim):.4f}"
     assert ticks < sim.task.info.max_episode_steps
-    assert (_joint(sim) > case.threshold) if case.success_above else (_joint(sim) < case.threshold)
+    success = _declared(sim).success
+    assert (_joint(sim) > success.value) if success.above else (_joint(sim) < success.value)
 
 
 def test_expert_actions_are_smooth_and_the_task_stays_solved(case_sim: tuple[Case, TaskSim]):
@@ -355,3 +338,41 @@ def test_expert_actions_are_smooth_and_the_task_stays_solved(case_sim: tuple[Cas
         sim.step(action)
     assert sim.is_success()
     assert not robot_contacts(sim)  # the expert let go and backed off
+
+
+# ---------------------------------------------------------------------- declarations
+
+
+def test_threshold_sides():
+    above, below = Threshold(0.1, above=True), Threshold(0.1, above=False)
+    assert above.reached(0.11) and not above.reached(0.1) and not above.reached(0.09)
+    assert below.reached(0.09) and not below.reached(0.1) and not below.reached(0.11)
+
+
+def test_placement_is_relative_to_the_robot_base():
+    assert Placement((0.5, -0.1), 0.02, 0.1).nominal(np.array([0.25, 0.5, 0.75])) == (0.75, 0.4)
+
+
+@pytest.mark.parametrize(
+    "change, error",
+    [
+        ({"kind": mujoco.mjtJoint.mjJNT_BALL}, "SLIDE or HINGE"),
+        ({"success": Threshold(0.3, above=True)}, "outside"),  # beyond the travel
+        ({"start": (0.0, 0.25)}, "outside"),
+        ({"start": (0.06, 0.08)}, "already meets"),  # it would start solved
+    ],
+)
+def test_inconsistent_declarations_are_refused(change: dict, error: str):
+    declared = {
+        "root": "r",
+        "joint": "j",
+        "kind": SLIDE,
+        "travel": 0.2,
+        "quantity": "opening",
+        "success": Threshold(0.05, above=True),
+        "placement": Placement((0.5, 0.0), 0.02, 0.1),
+    }
+    Articulation(**declared)  # consistent
+    with pytest.raises(ValueError, match=error):
+        Articulation(**(declared | change))
+    assert Articulation(**(declared | {"kind": HINGE})).unit == "rad"

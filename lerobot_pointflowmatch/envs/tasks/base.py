@@ -10,7 +10,8 @@ Objects are fixed-base articulated bodies (a cabinet with a drawer, a door frame
 with a lid, a socket with a plug): each task has one root body attached to the world, and
 its pose is randomized by writing ``model.body_pos`` / ``model.body_quat`` of that root
 before ``mj_forward`` (allowed in MuJoCo for bodies without a free joint), so the model is
-compiled once per environment, not per episode.
+compiled once per environment, not per episode. :class:`.articulated.ArticulatedTask`
+implements that shape once (root, joint, threshold, placement next to the robot base).
 
 World frame: z up, the table top at ``scene.table_top_z``, the robot base at
 ``scene.robot_base`` facing +x. Poses are metres and radians.

@@ -21,9 +21,9 @@ hinge at ``y = HINGE_Y``.
 
 Episode
 -------
-The frame is placed at ``FRAME_XY`` +- ``POS_NOISE`` with a yaw of +- ``YAW_NOISE``; the
-door starts open at an angle drawn from ``OPEN_RANGE``. Success: the hinge angle is below
-``SUCCESS_ANGLE`` (10 deg from closed).
+The frame is placed at ``FRAME_XY`` from the robot base +- ``POS_NOISE`` with a yaw of
++- ``YAW_NOISE``; the door starts open at an angle drawn from ``OPEN_RANGE``. Success: the
+hinge angle is below ``SUCCESS_ANGLE`` (10 deg from closed).
 
 Expert
 ------
@@ -45,22 +45,15 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.base import (
-    Task,
-    TaskInfo,
-    Waypoint,
-    WaypointExpert,
-    Workspace,
-    topdown_rotation,
+from lerobot_pointflowmatch.envs.tasks.articulated import (
+    HINGE,
+    ArticulatedTask,
+    Articulation,
+    Placement,
+    Threshold,
 )
-from lerobot_pointflowmatch.envs.tasks.building import (
-    JointRef,
-    add_box,
-    add_geom,
-    add_joint,
-    add_root,
-    randomize_root_pose,
-)
+from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, topdown_rotation
+from lerobot_pointflowmatch.envs.tasks.building import add_box, add_geom
 
 # --- geometry (m)
 DOOR_WIDTH = 0.30
@@ -80,7 +73,7 @@ HINGE_FRICTION = 0.15  # N m of dry friction: the door stays where it is left
 HINGE_ARMATURE = 0.005  # kg m^2
 
 # --- episode randomization
-FRAME_XY = (0.60, 0.0)  # nominal frame origin (world)
+FRAME_XY = (0.60, 0.0)  # nominal frame origin, relative to the robot base
 POS_NOISE = 0.05  # +- m in x and y
 YAW_NOISE = math.radians(15.0)  # +- rad about z
 OPEN_RANGE = (math.radians(50.0), math.radians(80.0))
@@ -111,26 +104,27 @@ def _frame_dirs(frame_rot: np.ndarray, angle: float) -> tuple[np.ndarray, np.nda
     return u, n
 
 
-class CloseDoor(Task):
+class CloseDoor(ArticulatedTask):
     """Push a door on a vertical hinge from open (50-80 deg) to closed (< 10 deg)."""
 
-    def __init__(self) -> None:
-        self.info = TaskInfo(
-            name="close_door",
-            instruction="close the door",
-            max_episode_steps=150,
-            workspace=Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35)),
-            extra={"success_angle_rad": SUCCESS_ANGLE},
-        )
-        self.root_id = -1
-        self.door_id = -1
-        self.joint = JointRef(-1, -1, -1)
-        self.initial_angle = 0.0
+    name = "close_door"
+    instruction = "close the door"
+    max_episode_steps = 150
+    workspace = Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35))
+    articulation = Articulation(
+        root="door_frame",
+        joint="door_hinge",
+        kind=HINGE,
+        travel=MAX_ANGLE,
+        quantity="angle",
+        success=Threshold(SUCCESS_ANGLE, above=False),
+        placement=Placement(FRAME_XY, POS_NOISE, YAW_NOISE),
+        start=OPEN_RANGE,
+    )
 
     # ------------------------------------------------------------------ model
 
-    def build(self, scene: PandaScene) -> None:
-        root = add_root(scene, "door_frame", FRAME_XY)
+    def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         frame_rgba = [0.35, 0.25, 0.18, 1.0]
 
         post_top = DOOR_LIFT + DOOR_HEIGHT  # posts end level with the door: the hand passes above
@@ -148,12 +142,9 @@ class CloseDoor(Task):
         door = root.add_body()
         door.name = "door"
         door.pos = [0.0, HINGE_Y, DOOR_LIFT]  # on the hinge axis, at the panel's bottom
-        add_joint(
+        self.add_part_joint(
             door,
-            "door_hinge",
-            mujoco.mjtJoint.mjJNT_HINGE,
             (0.0, 0.0, -1.0),  # positive angle swings the free edge toward the robot (-x)
-            (0.0, MAX_ANGLE),
             damping=HINGE_DAMPING,
             frictionloss=HINGE_FRICTION,
             armature=HINGE_ARMATURE,
@@ -191,32 +182,12 @@ class CloseDoor(Task):
             mass=0.05,
         )
 
-    def bind(self, model: mujoco.MjModel) -> None:
-        self.root_id = model.body("door_frame").id
-        self.door_id = model.body("door").id
-        self.joint = JointRef.lookup(model, "door_hinge")
-
-    # ------------------------------------------------------------------ episode
-
-    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        randomize_root_pose(model, self.root_id, FRAME_XY, POS_NOISE, YAW_NOISE, rng)
-        angle = float(rng.uniform(*OPEN_RANGE))
-        self.joint.set(data, angle)
-        self.initial_angle = angle
-
-    def door_angle(self, data: mujoco.MjData) -> float:
-        """Current hinge angle (rad): 0 closed, positive open."""
-        return self.joint.value(data)
-
-    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-        return self.door_angle(data) < SUCCESS_ANGLE
-
     # ------------------------------------------------------------------ expert
 
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
-        root_id, door_id = self.root_id, self.door_id
+        root_id, door_id = self.root_id, self.part_id
 
         def contact(angle: float, standoff: float) -> tuple[np.ndarray, np.ndarray]:
             """TCP (3,) position and (3, 3) rotation facing the door at ``angle``."""
@@ -231,7 +202,7 @@ class CloseDoor(Task):
             return pos, topdown_rotation(yaw)
 
         def plan() -> list[Waypoint]:
-            angle = self.door_angle(data)
+            angle = self.joint_value(data)
             up = np.array([0.0, 0.0, ABOVE])
             back_pos, rot = contact(angle, BACKOFF)
             touch_pos, _ = contact(angle, 0.0)

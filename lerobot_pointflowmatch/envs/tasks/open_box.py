@@ -17,9 +17,9 @@ back top edge, in the plane of the lid's underside; a positive angle lifts the f
 
 Episode
 -------
-The box is placed at ``BOX_XY`` +- ``POS_NOISE`` with a yaw of +- ``YAW_NOISE``, lid
-closed. Success: the lid angle exceeds ``SUCCESS_ANGLE`` (90 deg, past vertical; RLBench's
-current ``open_box`` uses the same pi / 2).
+The box is placed at ``BOX_XY`` from the robot base +- ``POS_NOISE`` with a yaw of +-
+``YAW_NOISE``, lid closed. Success: the lid angle exceeds ``SUCCESS_ANGLE`` (90 deg, past
+vertical; RLBench's current ``open_box`` uses the same pi / 2).
 
 Expert
 ------
@@ -48,21 +48,15 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.base import (
-    Task,
-    TaskInfo,
-    Waypoint,
-    WaypointExpert,
-    Workspace,
-    topdown_rotation,
+from lerobot_pointflowmatch.envs.tasks.articulated import (
+    HINGE,
+    ArticulatedTask,
+    Articulation,
+    Placement,
+    Threshold,
 )
-from lerobot_pointflowmatch.envs.tasks.building import (
-    JointRef,
-    add_box,
-    add_joint,
-    add_root,
-    randomize_root_pose,
-)
+from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, topdown_rotation
+from lerobot_pointflowmatch.envs.tasks.building import add_box
 
 # --- geometry (m)
 BOX_DEPTH = 0.15  # along the box x (front to back)
@@ -82,7 +76,7 @@ HINGE_FRICTION = 0.3  # N m, above the lid's largest weight torque (0.22 N m): a
 HINGE_ARMATURE = 0.002  # kg m^2
 
 # --- episode randomization
-BOX_XY = (0.50, 0.0)
+BOX_XY = (0.50, 0.0)  # nominal box origin, relative to the robot base
 POS_NOISE = 0.05  # +- m in x and y
 YAW_NOISE = math.radians(20.0)
 SUCCESS_ANGLE = math.pi / 2
@@ -113,25 +107,26 @@ def _rot_y(angle: float) -> np.ndarray:
 _GRASP_IN_LID = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-class OpenBox(Task):
+class OpenBox(ArticulatedTask):
     """Open a box lid on a back hinge from closed to past vertical (> 90 deg)."""
 
-    def __init__(self) -> None:
-        self.info = TaskInfo(
-            name="open_box",
-            instruction="open the box",
-            max_episode_steps=200,
-            workspace=Workspace(low=(0.15, -0.45, 0.74), high=(0.90, 0.45, 1.35)),
-            extra={"success_angle_rad": SUCCESS_ANGLE},
-        )
-        self.root_id = -1
-        self.lid_id = -1
-        self.joint = JointRef(-1, -1, -1)
+    name = "open_box"
+    instruction = "open the box"
+    max_episode_steps = 200
+    workspace = Workspace(low=(0.15, -0.45, 0.74), high=(0.90, 0.45, 1.35))
+    articulation = Articulation(
+        root="box",
+        joint="box_hinge",
+        kind=HINGE,
+        travel=MAX_ANGLE,
+        quantity="angle",
+        success=Threshold(SUCCESS_ANGLE, above=True),
+        placement=Placement(BOX_XY, POS_NOISE, YAW_NOISE),
+    )
 
     # ------------------------------------------------------------------ model
 
-    def build(self, scene: PandaScene) -> None:
-        root = add_root(scene, "box", BOX_XY)
+    def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         wall_rgba = [0.55, 0.38, 0.22, 1.0]
 
         dx, dy, h = BOX_DEPTH / 2, BOX_WIDTH / 2, BOX_HEIGHT
@@ -145,12 +140,9 @@ class OpenBox(Task):
         lid = root.add_body()
         lid.name = "box_lid"
         lid.pos = [dx, 0.0, h + LID_GAP]  # on the hinge axis: back edge of the lid's underside
-        add_joint(
+        self.add_part_joint(
             lid,
-            "box_hinge",
-            mujoco.mjtJoint.mjJNT_HINGE,
             (0.0, 1.0, 0.0),  # positive angle lifts the front edge (toward -x) up
-            (0.0, MAX_ANGLE),
             damping=HINGE_DAMPING,
             frictionloss=HINGE_FRICTION,
             armature=HINGE_ARMATURE,
@@ -168,30 +160,12 @@ class OpenBox(Task):
             mass=HANDLE_MASS,
         )
 
-    def bind(self, model: mujoco.MjModel) -> None:
-        self.root_id = model.body("box").id
-        self.lid_id = model.body("box_lid").id
-        self.joint = JointRef.lookup(model, "box_hinge")
-
-    # ------------------------------------------------------------------ episode
-
-    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        randomize_root_pose(model, self.root_id, BOX_XY, POS_NOISE, YAW_NOISE, rng)
-        self.joint.set(data, 0.0)  # closed
-
-    def lid_angle(self, data: mujoco.MjData) -> float:
-        """Current lid angle (rad): 0 closed, pi / 2 upright."""
-        return self.joint.value(data)
-
-    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-        return self.lid_angle(data) > SUCCESS_ANGLE
-
     # ------------------------------------------------------------------ expert
 
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
-        root_id, lid_id = self.root_id, self.lid_id
+        root_id, lid_id = self.root_id, self.part_id
         up = np.array([0.0, 0.0, 1.0])
         hx, _, hz = HANDLE_SIZE
         grasp_in_lid = np.array([-BOX_DEPTH + hx / 2, 0.0, LID_THICKNESS + hz / 2 + GRASP_ABOVE_HANDLE])
@@ -222,7 +196,7 @@ class OpenBox(Task):
             return pos, topdown_rotation(yaw)
 
         def plan() -> list[Waypoint]:
-            angle = self.lid_angle(data)
+            angle = self.joint_value(data)
             _, lid_rot = lid_frame(angle)
             grasp_pos, grasp_rot = grasp(0.0)
             lift_pos, lift_rot = grasp(min(angle + LIFT_LEAD, RELEASE_ANGLE))

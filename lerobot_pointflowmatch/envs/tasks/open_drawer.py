@@ -52,23 +52,19 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.base import (
-    Task,
-    TaskInfo,
-    Waypoint,
-    WaypointExpert,
-    Workspace,
-    pinch_and_pull,
+from lerobot_pointflowmatch.envs.tasks.articulated import (
+    SLIDE,
+    ArticulatedTask,
+    Articulation,
+    Placement,
+    Threshold,
 )
+from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, pinch_and_pull
 from lerobot_pointflowmatch.envs.tasks.building import (
-    JointRef,
     add_box_between,
-    add_joint,
-    add_root,
     add_segment,
     add_site,
     exclude_contacts,
-    randomize_root_pose,
 )
 
 # --- object layout (root frame, metres)
@@ -135,32 +131,28 @@ def tilted_grasp_rotation(inward: np.ndarray, pitch: float) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
-class OpenDrawer(Task):
+class OpenDrawer(ArticulatedTask):
     """Pull a cabinet drawer open by its handle (see the module docstring)."""
 
-    def __init__(self) -> None:
-        self.info = TaskInfo(
-            name="open_drawer",
-            instruction="open the drawer",
-            max_episode_steps=150,
-            workspace=Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35)),
-            extra={"success_opening_m": SUCCESS_OPENING},
-        )
-        self.nominal_xy = NOMINAL_XY  # world (m), set by build from the robot base
-        self.root_id = -1
-        self.drawer_id = -1
-        self.joint = JointRef(-1, -1, -1)
-        self.handle_site = -1
-        self.yaw = 0.0
+    name = "open_drawer"
+    instruction = "open the drawer"
+    max_episode_steps = 150
+    workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
+    articulation = Articulation(
+        root="cabinet",
+        joint="drawer_slide",
+        kind=SLIDE,
+        travel=DRAWER_TRAVEL,
+        quantity="opening",
+        success=Threshold(SUCCESS_OPENING, above=True),
+        placement=Placement(NOMINAL_XY, XY_RANGE, YAW_RANGE),
+    )
 
     # ------------------------------------------------------------------ model
 
-    def build(self, scene: PandaScene) -> None:
-        base = scene.robot_base
-        self.nominal_xy = (base[0] + NOMINAL_XY[0], base[1] + NOMINAL_XY[1])
+    def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         d, w, h, t = CABINET_DEPTH / 2, CABINET_WIDTH / 2, CABINET_HEIGHT, PANEL
 
-        root = add_root(scene, "cabinet", self.nominal_xy)
         # Carcass: plinth, top, sides, back, the closed lower compartment's front and the
         # shelf under the drawer bay; the bay is open at the front (x = -d).
         add_box_between(root, "cabinet_plinth", (-d, -w, 0.0), (d, w, PLINTH), _WOOD)
@@ -173,12 +165,9 @@ class OpenDrawer(Task):
 
         drawer = root.add_body()
         drawer.name = "drawer"
-        add_joint(
+        self.add_part_joint(
             drawer,
-            "drawer_slide",
-            mujoco.mjtJoint.mjJNT_SLIDE,
             (-1.0, 0.0, 0.0),  # out of the front: positive opening
-            (0.0, DRAWER_TRAVEL),
             damping=DRAWER_DAMPING,
             frictionloss=DRAWER_FRICTIONLOSS,
             armature=DRAWER_ARMATURE,
@@ -232,41 +221,24 @@ class OpenDrawer(Task):
         add_site(drawer, "drawer_handle", (bar_x, 0.0, HANDLE_HEIGHT))
 
         # The slide joint guides the drawer; carcass contacts could only add jitter.
-        exclude_contacts(scene, "cabinet", "drawer")
-
-    def bind(self, model: mujoco.MjModel) -> None:
-        self.root_id = model.body("cabinet").id
-        self.drawer_id = model.body("drawer").id
-        self.joint = JointRef.lookup(model, "drawer_slide")
-        self.handle_site = model.site("drawer_handle").id
-
-    # ------------------------------------------------------------------ episode
-
-    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        self.yaw = randomize_root_pose(model, self.root_id, self.nominal_xy, XY_RANGE, YAW_RANGE, rng)
-        self.joint.set(data, 0.0)  # closed
-
-    def opening(self, data: mujoco.MjData) -> float:
-        """How far the drawer is pulled out (m), 0 = closed."""
-        return self.joint.value(data)
-
-    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-        return self.opening(data) > SUCCESS_OPENING
+        exclude_contacts(scene, root.name, drawer.name)
 
     # ------------------------------------------------------------------ expert
 
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
+        handle_site = model.site("drawer_handle").id
+
         def plan() -> list[Waypoint]:
             # Everything from the current simulator state: the handle's world position and
             # the drawer's axis (the drawer body's -x, the joint axis, in world).
-            handle = data.site_xpos[self.handle_site].copy()
-            pull = -data.xmat[self.drawer_id].reshape(3, 3)[:, 0]
+            handle = data.site_xpos[handle_site].copy()
+            pull = -data.xmat[self.part_id].reshape(3, 3)[:, 0]
             rot = tilted_grasp_rotation(-pull, APPROACH_PITCH)
             approach = rot[:, 2]
             # The handle's position at the target opening, on the drawer's straight track.
-            pulled = handle + pull * (PULL_TARGET - self.opening(data))
+            pulled = handle + pull * (PULL_TARGET - self.joint_value(data))
             return pinch_and_pull(
                 pregrasp=handle - approach * PREGRASP_DISTANCE,
                 grasp=handle,

@@ -44,25 +44,21 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
+from lerobot_pointflowmatch.envs.tasks.articulated import (
+    SLIDE,
+    ArticulatedTask,
+    Articulation,
+    Placement,
+    Threshold,
+)
 from lerobot_pointflowmatch.envs.tasks.base import (
-    Task,
-    TaskInfo,
     Waypoint,
     WaypointExpert,
     Workspace,
     pinch_and_pull,
     topdown_rotation,
 )
-from lerobot_pointflowmatch.envs.tasks.building import (
-    JointRef,
-    add_box,
-    add_joint,
-    add_root,
-    add_segment,
-    add_site,
-    exclude_contacts,
-    randomize_root_pose,
-)
+from lerobot_pointflowmatch.envs.tasks.building import add_box, add_segment, add_site, exclude_contacts
 
 # --- object layout (root frame, metres)
 WALL_THICKNESS = 0.06
@@ -105,32 +101,28 @@ _CHARGER = (0.15, 0.16, 0.18, 1.0)
 _PIN = (0.8, 0.7, 0.3, 1.0)
 
 
-class UnplugCharger(Task):
+class UnplugCharger(ArticulatedTask):
     """Pull a charger out of a wall socket (see the module docstring)."""
 
-    def __init__(self) -> None:
-        self.info = TaskInfo(
-            name="unplug_charger",
-            instruction="unplug the charger from the wall",
-            max_episode_steps=150,
-            workspace=Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35)),
-            extra={"success_displacement_m": SUCCESS_DISPLACEMENT},
-        )
-        self.nominal_xy = NOMINAL_XY  # world (m), set by build from the robot base
-        self.root_id = -1
-        self.charger_id = -1
-        self.joint = JointRef(-1, -1, -1)
-        self.grasp_site = -1
-        self.yaw = 0.0
+    name = "unplug_charger"
+    instruction = "unplug the charger from the wall"
+    max_episode_steps = 150
+    workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
+    articulation = Articulation(
+        root="socket_wall",
+        joint="charger_slide",
+        kind=SLIDE,
+        travel=PLUG_TRAVEL,
+        quantity="displacement",
+        success=Threshold(SUCCESS_DISPLACEMENT, above=True),
+        placement=Placement(NOMINAL_XY, XY_RANGE, YAW_RANGE),
+    )
 
     # ------------------------------------------------------------------ model
 
-    def build(self, scene: PandaScene) -> None:
-        base = scene.robot_base
-        self.nominal_xy = (base[0] + NOMINAL_XY[0], base[1] + NOMINAL_XY[1])
+    def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         t, h = WALL_THICKNESS / 2, SOCKET_HEIGHT
 
-        root = add_root(scene, "socket_wall", self.nominal_xy)
         add_box(
             root,
             "socket_wall_block",
@@ -154,12 +146,9 @@ class UnplugCharger(Task):
         charger = root.add_body()
         charger.name = "charger"
         charger.pos = [face - CHARGER_GAP - CHARGER_HALF[0], 0.0, h]
-        add_joint(
+        self.add_part_joint(
             charger,
-            "charger_slide",
-            mujoco.mjtJoint.mjJNT_SLIDE,
             (-1.0, 0.0, 0.0),  # out of the socket: positive displacement
-            (0.0, PLUG_TRAVEL),
             damping=PLUG_DAMPING,
             frictionloss=PLUG_FRICTIONLOSS,
             armature=PLUG_ARMATURE,
@@ -188,43 +177,25 @@ class UnplugCharger(Task):
         add_site(charger, "charger_grasp", (-GRASP_OFFSET, 0.0, 0.0))
 
         # The slide joint guides the charger; wall contacts could only add jitter.
-        exclude_contacts(scene, "socket_wall", "charger")
-
-    def bind(self, model: mujoco.MjModel) -> None:
-        self.root_id = model.body("socket_wall").id
-        self.charger_id = model.body("charger").id
-        self.joint = JointRef.lookup(model, "charger_slide")
-        self.grasp_site = model.site("charger_grasp").id
-
-    # ------------------------------------------------------------------ episode
-
-    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
-        self.yaw = randomize_root_pose(model, self.root_id, self.nominal_xy, XY_RANGE, YAW_RANGE, rng)
-        self.joint.set(data, 0.0)  # plugged in
-
-    def displacement(self, data: mujoco.MjData) -> float:
-        """How far the charger is pulled out of the socket (m), 0 = plugged in."""
-        return self.joint.value(data)
-
-    def is_success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-        return self.displacement(data) > SUCCESS_DISPLACEMENT
+        exclude_contacts(scene, root.name, charger.name)
 
     # ------------------------------------------------------------------ expert
 
     def make_expert(
         self, model: mujoco.MjModel, data: mujoco.MjData, handles: PandaHandles
     ) -> WaypointExpert:
+        grasp_site = model.site("charger_grasp").id
         up = np.array([0.0, 0.0, 1.0])
 
         def plan() -> list[Waypoint]:
             # From the current simulator state: the grasp point on the charger and the
             # socket's outward axis (the charger body's -x, the joint axis, in world).
-            grasp = data.site_xpos[self.grasp_site].copy()
-            outward = -data.xmat[self.charger_id].reshape(3, 3)[:, 0]
+            grasp = data.site_xpos[grasp_site].copy()
+            outward = -data.xmat[self.part_id].reshape(3, 3)[:, 0]
             # The socket's yaw (its inward axis is the root's x); topdown_rotation(yaw) puts
             # the closing direction (TCP y) along the socket's lateral axis, across the charger.
             rot = topdown_rotation(math.atan2(-outward[1], -outward[0]))
-            pulled = grasp + outward * (PULL_TARGET - self.displacement(data))
+            pulled = grasp + outward * (PULL_TARGET - self.joint_value(data))
             return pinch_and_pull(
                 pregrasp=grasp + up * PREGRASP_HEIGHT,
                 grasp=grasp,
