@@ -17,10 +17,10 @@ import argparse
 import torch
 from bench_policy import median_seconds, pointflowmatch_case, preset
 
+from lerobot_pointflowmatch.flows import objective_configs
 from lerobot_pointflowmatch.geometry import so3
 from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d
 
-OBJECTIVES = ("cfm", "cfm_so3", "ddim")
 PAPER_MS = {
     "cfm": {1: 29, 2: 49, 4: 85, 8: 149, 16: 189, 50: 354},
     "ddim": {1: 30, 2: 50, 4: 89, 8: 149, 16: 190, 50: 362},
@@ -82,7 +82,7 @@ def main() -> None:
     )
     print("| objective | params (M) | train step (ms) | " + " | ".join(f"k={k} (ms)" for k in args.k) + " |")
     print("|---|---:|---:|" + "---:|" * len(args.k))
-    for objective in OBJECTIVES:
+    for objective in objective_configs():
         params, train_ms, act_ms = time_objective(kwargs | {"objective": objective}, args)
         cells = " | ".join(f"{ms:.1f}" for ms in act_ms)
         print(f"| {objective} | {params:.2f} | {train_ms:.0f} | {cells} |", flush=True)

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.flows import objective_configs
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -16,7 +17,10 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 def policy_kwargs(name: str) -> dict:
     section = json.loads((CONFIGS / f"{name}.json").read_text())["policy"]
     assert section.pop("type") == "pointflowmatch"
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in section.items()}
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in section.items()}
+    objective = dict(kwargs.pop("objective"))
+    kwargs["objective"] = objective_configs()[objective.pop("type")](**objective)
+    return kwargs
 
 
 def test_cpu_preset_is_the_default_config():
@@ -38,7 +42,7 @@ def test_paper_preset_has_the_papers_numbers():
     assert config.horizon == 32 and config.n_obs_steps == 2 and config.n_action_steps == 1
     assert config.num_inference_steps == 50 and config.optimizer_lr == pytest.approx(3e-5)
     assert config.frame_stride == 3 and run["batch_size"] == 128
-    assert config.prediction_type == "velocity"  # the paper regresses the velocity
+    assert config.objective.type == "cfm" and config.objective.prediction_type == "velocity"  # the paper's
     assert config.loss_weight_xyz == 10 and config.loss_weight_rot6d == 10 and config.loss_weight_gripper == 1
 
 

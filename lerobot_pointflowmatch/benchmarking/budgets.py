@@ -7,7 +7,9 @@ overridable by a ``pfm-benchmark`` flag.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+
+from lerobot_pointflowmatch.flows import objective_configs
 
 TASK_ORDER = ("open_drawer", "unplug_charger", "close_door", "open_box")
 IMAGE_CAMERA = "front"  # the camera whose RGB image the image-based policy reads
@@ -18,18 +20,26 @@ class Method:
     name: str
     label: str
     policy_type: str
-    objective: str | None = None  # PointFlowMatch's --policy.objective
+    objective: str | None = None  # PointFlowMatch's --policy.objective.type
     k_sweep: bool = False  # evaluate at every --ks too
     images: bool = False  # reads the RGB image instead of the cloud
     chance: bool = False  # no policy: random actions (see random_action_success)
 
 
+# The objectives' methods as the report names them; any other registered objective joins the
+# benchmark as "points + <name>".
+OBJECTIVE_METHODS = {
+    "cfm": Method("pfm_cfm", "PointFlowMatch (points, CFM)", "pointflowmatch", "cfm", k_sweep=True),
+    "ddim": Method("pfm_ddim", "points + DDIM", "pointflowmatch", "ddim", k_sweep=True),
+    "cfm_so3": Method("pfm_cfm_so3", "points + CFM on SO(3)", "pointflowmatch", "cfm_so3"),
+}
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("pfm_cfm", "PointFlowMatch (points, CFM)", "pointflowmatch", "cfm", k_sweep=True),
-        Method("pfm_ddim", "points + DDIM", "pointflowmatch", "ddim", k_sweep=True),
-        Method("pfm_cfm_so3", "points + CFM on SO(3)", "pointflowmatch", "cfm_so3"),
+        *(
+            OBJECTIVE_METHODS.get(name) or Method(f"pfm_{name}", f"points + {name}", "pointflowmatch", name)
+            for name in objective_configs()
+        ),
         Method(
             "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
         ),
@@ -46,11 +56,7 @@ PFM_PAPER_FLAGS = [
     "--policy.pointnet_norm=batch",
     "--policy.down_dims=[256,512,1024]",
     "--policy.time_embed_dim=256",
-    "--policy.prediction_type=velocity",
     "--policy.num_inference_steps=50",
-    "--policy.integration_schedule=exponential",
-    "--policy.schedule_decay=4.0",
-    "--policy.time_scale=20.0",
     "--policy.loss_weight_xyz=10.0",
     "--policy.loss_weight_rot6d=10.0",
     "--policy.loss_weight_gripper=1.0",
@@ -59,6 +65,13 @@ PFM_PAPER_FLAGS = [
     "--policy.scheduler_warmup_steps=5000",
     "--policy.ema_half_life_steps=1000",
 ]
+# ... and its flow objectives' settings (DDIM keeps its defaults, the paper's).
+PAPER_FLOW_FLAGS = (
+    "--policy.objective.prediction_type=velocity",
+    "--policy.objective.integration_schedule=exponential",
+    "--policy.objective.schedule_decay=4.0",
+    "--policy.objective.time_scale=20.0",
+)
 
 
 @dataclass(frozen=True)
@@ -79,6 +92,8 @@ class Budget:
     latency_repeats: int
     pfm_flags: tuple[str, ...] = ()
     diffusion_flags: tuple[str, ...] = ()
+    # Flags of one objective only (--policy.objective.*), by objective name.
+    objective_flags: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 BUDGETS: dict[str, Budget] = {
@@ -144,6 +159,7 @@ BUDGETS: dict[str, Budget] = {
         num_workers=8,
         latency_repeats=50,
         pfm_flags=tuple(PFM_PAPER_FLAGS),
+        objective_flags={"cfm": PAPER_FLOW_FLAGS, "cfm_so3": PAPER_FLOW_FLAGS},
         diffusion_flags=("--policy.crop_shape=[84,84]",),
     ),
 }

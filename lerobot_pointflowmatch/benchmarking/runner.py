@@ -66,6 +66,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "device": args.device,
         "latency_repeats": budget.latency_repeats,
         "pfm_flags": list(budget.pfm_flags),
+        "objective_flags": {name: list(flags) for name, flags in budget.objective_flags.items()},
         "diffusion_flags": list(budget.diffusion_flags),
         "eval_seed": EVAL_SEED,
         "trainings_from": str(args.trainings_from) if args.trainings_from else None,
@@ -82,18 +83,22 @@ TRAINING_FINGERPRINT = (
     "cameras",
     "image_size",
     "pfm_flags",
+    "objective_flags",
     "diffusion_flags",
 )
+# What a manifest written before a setting existed stands for.
+SETTING_DEFAULTS = {"objective_flags": {}}
 FINGERPRINT = (*TRAINING_FINGERPRINT, "eval_episodes", "episode_length", "eval_seed", "trainings_from")
 
 
 def budget_changes(manifest: Path, settings: dict, keys: tuple[str, ...]) -> str | None:
     """Which of ``keys`` the run of ``manifest`` (its benchmark.json) had otherwise, or None."""
     before = json.loads(manifest.read_text())
-    changed = [k for k in keys if before.get(k) != settings[k]]
+    before = {k: before.get(k, SETTING_DEFAULTS.get(k)) for k in keys}
+    changed = [k for k in keys if before[k] != settings[k]]
     if not changed:
         return None
-    there, here = [before.get(k) for k in changed], [settings[k] for k in changed]
+    there, here = [before[k] for k in changed], [settings[k] for k in changed]
     return f"{', '.join(changed)}: {there} there, {here} here"
 
 
@@ -109,11 +114,9 @@ def check_trainings_from(settings: dict) -> None:
 
 
 def available_objectives() -> set[str]:
-    try:
-        from lerobot_pointflowmatch.flows import OBJECTIVES
-    except Exception:  # an objective module being edited may not import
-        return {"cfm"}
-    return set(OBJECTIVES)
+    from lerobot_pointflowmatch.flows import objective_configs
+
+    return set(objective_configs())
 
 
 # ----------------------------------------------------------------------------- commands
@@ -144,8 +147,9 @@ def train_command(
     if method.policy_type == "pointflowmatch":
         policy = [
             "--policy.type=pointflowmatch",
-            f"--policy.objective={method.objective}",
+            f"--policy.objective.type={method.objective}",
             *settings["pfm_flags"],
+            *settings.get("objective_flags", {}).get(method.objective, []),
         ]
     else:
         policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings["diffusion_flags"]]

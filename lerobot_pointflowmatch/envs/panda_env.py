@@ -40,7 +40,7 @@ from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.panda import SceneConfig
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
-from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
+from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")

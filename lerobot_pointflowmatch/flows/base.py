@@ -1,17 +1,25 @@
-"""The interface every training objective implements."""
+"""The interface every training objective implements, and the config each one owns.
+
+An objective is two classes in one module: a small dataclass of its settings, registered under
+its name (``@ObjectiveConfig.register_subclass("cfm")``: that is the registry entry, and
+``--policy.objective.type=cfm`` picks it), and the :class:`FlowObjective` it builds, which
+turns clean action sequences into a regression loss and draws sequences from a trained network.
+Objectives compose the pieces of :mod:`.paths` (how noise is carried to data) and
+:mod:`.solvers` (how a velocity field is integrated); they know nothing of the policy.
+"""
 
 from __future__ import annotations
 
+import abc
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple, Protocol
 
+import draccus
 import torch
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, XYZ
-
-if TYPE_CHECKING:
-    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 
 
 class OutputLayout(NamedTuple):
@@ -48,34 +56,69 @@ class VelocityNet(Protocol):
     def __call__(self, x: Tensor, time: Tensor, cond: Tensor) -> Tensor: ...
 
 
+@dataclass
+class ObjectiveConfig(draccus.ChoiceRegistry, abc.ABC):
+    """The settings of one objective, nested in the policy config as ``objective``.
+
+    ``--policy.objective.type=<name>`` picks the objective (``cfm`` when not given),
+    ``--policy.objective.<field>=...`` sets one of its fields; a saved ``config.json`` holds
+    ``"objective": {"type": ..., <fields>}``.
+    """
+
+    @classmethod
+    def default_choice_name(cls) -> str | None:
+        return "cfm"
+
+    @property
+    def type(self) -> str:
+        """The registered name."""
+        return self.get_choice_name(self.__class__)
+
+    def problems(self) -> list[str]:
+        """What is wrong with these settings, each a sentence naming the field and the fix."""
+        return []
+
+    @property
+    def max_inference_steps(self) -> int | None:
+        """The most sampling steps k this objective can take (None: any)."""
+        return None
+
+    @property
+    @abstractmethod
+    def objective_class(self) -> type[FlowObjective]:
+        """The objective these settings are for."""
+
+    def build(self) -> FlowObjective:
+        """The objective these settings describe."""
+        return self.objective_class(self)
+
+
+def check_config(config: ObjectiveConfig) -> None:
+    """Raise a ValueError listing ``config.problems()``, if any."""
+    problems = config.problems()
+    if problems:
+        raise ValueError(f"Invalid objective '{config.type}':\n  - " + "\n  - ".join(problems))
+
+
+def unknown_choice(field: str, value: Any, allowed: tuple[str, ...]) -> list[str]:
+    """``[message]`` when ``value`` is not one of ``allowed``, else ``[]``."""
+    if value in allowed:
+        return []
+    return [f"objective.{field}={value!r} is unknown; choose one of {allowed}."]
+
+
 class FlowObjective(ABC):
     """A generative objective over action sequences of shape (B, H, D).
 
     Attributes:
         layout: the parts of the network output (its width is ``layout.dim``) and of the
             unreduced loss, which the model weights per part.
+        raw_action_dims: action dimensions the objective needs in their own units (real
+            rotations, say); the processor factory leaves them un-normalized.
     """
 
-    layout: OutputLayout = EE_LAYOUT
-
-    @classmethod
-    @abstractmethod
-    def from_config(cls, config: PointFlowMatchConfig) -> FlowObjective:
-        """Build the objective from the policy config's fields."""
-
-    @staticmethod
-    def adjust_action_stats(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-        """Change the dataset statistics the normalizer uses before it is built.
-
-        Called by the processor factory; the default keeps them. An objective that needs
-        some action dimensions in their raw units (e.g. real rotations) overrides it.
-
-        Args:
-            stats: ``{key: {"min": ..., "max": ..., ...}}`` as numpy arrays.
-        Returns:
-            The statistics to normalize with.
-        """
-        return stats
+    layout: ClassVar[OutputLayout] = EE_LAYOUT
+    raw_action_dims: ClassVar[tuple[slice, ...]] = ()
 
     @abstractmethod
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:

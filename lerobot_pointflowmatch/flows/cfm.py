@@ -1,10 +1,10 @@
 """Conditional flow matching in Euclidean space (Lipman et al., 2023), the paper's default.
 
-Straight-line paths from Gaussian noise ``z0`` to data ``z1``: ``z_t = t z1 + (1 - t) z0``
-with constant target velocity ``z1 - z0``; rot6d is treated as a plain 6-vector and only
-orthonormalized after sampling (the "Euclidean formulation").
+Straight-line paths (:class:`.paths.StraightPath`) from Gaussian noise ``z0`` to data ``z1``;
+rot6d is treated as a plain 6-vector and only orthonormalized after sampling (the "Euclidean
+formulation"). Sampling integrates the learned velocity with Euler steps (:func:`.solvers.euler`).
 
-Two parametrizations of the same flow (``prediction``):
+Two parametrizations of the same flow (``prediction_type``):
 
 - ``velocity`` (the paper's): the network outputs the velocity and is regressed on
   ``z1 - z0``;
@@ -17,68 +17,94 @@ Two parametrizations of the same flow (``prediction``):
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
-from lerobot_pointflowmatch.flows.schedules import integration_times
-
-if TYPE_CHECKING:
-    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.flows.base import (
+    FlowObjective,
+    ObjectiveConfig,
+    VelocityNet,
+    check_config,
+    unknown_choice,
+)
+from lerobot_pointflowmatch.flows.paths import StraightPath
+from lerobot_pointflowmatch.flows.schedules import SCHEDULES, integration_times
+from lerobot_pointflowmatch.flows.solvers import euler
 
 PREDICTIONS = ("velocity", "sample")
 
 
-class EuclideanCFM(FlowObjective):
-    """Args:
-    time_scale: the network sees ``t * time_scale`` (the paper uses 20), which spreads
-        t in [0, 1] over more of the sinusoidal embedding's frequencies.
-    schedule: "uniform" or "exponential" Euler step sizes at inference.
-    schedule_decay: rate of the exponential schedule.
-    prediction: "velocity" (the paper's) or "sample" (see the module docstring).
+@ObjectiveConfig.register_subclass("cfm")
+@dataclass
+class CFMConfig(ObjectiveConfig):
+    """Euclidean conditional flow matching on every action dimension.
+
+    Attributes:
+        prediction_type: "sample" (the CPU preset: the network outputs the clean action chunk)
+            or "velocity" (the paper's); see the module docstring.
+        time_scale: the network sees ``t * time_scale`` (paper: 20), which spreads t in
+            [0, 1] over more of the sinusoidal embedding's frequencies.
+        integration_schedule: "uniform" or "exponential" Euler steps at inference (steps shrink
+            as exp(-decay i / k), the reference implementation's choice).
+        schedule_decay: the exponential schedule's rate.
     """
 
-    def __init__(
-        self,
-        time_scale: float = 20.0,
-        schedule: str = "uniform",
-        schedule_decay: float = 4.0,
-        prediction: str = "velocity",
-    ):
-        if prediction not in PREDICTIONS:
-            raise ValueError(f"Unknown prediction {prediction!r}; choose one of {PREDICTIONS}.")
-        self.time_scale = time_scale
-        self.schedule = schedule
-        self.schedule_decay = schedule_decay
-        self.prediction = prediction
-        integration_times(1, schedule, schedule_decay)  # fail now on an unknown schedule
+    prediction_type: str = "sample"
+    time_scale: float = 20.0
+    integration_schedule: str = "uniform"
+    schedule_decay: float = 4.0
 
-    @classmethod
-    def from_config(cls, config: PointFlowMatchConfig) -> EuclideanCFM:
-        return cls(
-            time_scale=config.time_scale,
-            schedule=config.integration_schedule,
-            schedule_decay=config.schedule_decay,
-            prediction=config.prediction_type,
-        )
+    def problems(self) -> list[str]:
+        return [
+            *unknown_choice("prediction_type", self.prediction_type, PREDICTIONS),
+            *unknown_choice("integration_schedule", self.integration_schedule, SCHEDULES),
+        ]
+
+    @property
+    def objective_class(self) -> type[EuclideanCFM]:
+        return EuclideanCFM
+
+
+def velocity_from_output(prediction_type: str, out: Tensor, z_t: Tensor, t: Tensor) -> Tensor:
+    """The velocity a network output stands for: itself, or ``(z1_hat - z_t) / (1 - t)`` for a
+    clean-sample prediction. ``out``, ``z_t``: (B, H, D); ``t``: (B,)."""
+    if prediction_type == "velocity":
+        return out
+    return (out - z_t) / (1 - t).clamp(min=1e-3)[:, None, None]
+
+
+def regression_target(prediction_type: str, z1: Tensor, velocity: Tensor) -> Tensor:
+    """What the network is regressed on: the path's velocity, or the clean sample ``z1``."""
+    return velocity if prediction_type == "velocity" else z1
+
+
+class EuclideanCFM(FlowObjective):
+    """Straight-path CFM on the whole action (see the module docstring and :class:`CFMConfig`)."""
+
+    path = StraightPath()
+
+    def __init__(self, config: CFMConfig | None = None):
+        self.config = config if config is not None else CFMConfig()
+        check_config(self.config)
+
+    def times(self, num_steps: int) -> Tensor:
+        """(k + 1,) the inference time grid."""
+        return integration_times(num_steps, self.config.integration_schedule, self.config.schedule_decay)
 
     def velocity(self, net: VelocityNet, z_t: Tensor, t: Tensor, cond: Tensor) -> Tensor:
         """(B, H, D) velocity at ``z_t`` (B, H, D) and times ``t`` (B,) in [0, 1)."""
-        out = net(z_t, t * self.time_scale, cond)
-        if self.prediction == "velocity":
-            return out
-        return (out - z_t) / (1 - t).clamp(min=1e-3)[:, None, None]
+        out = net(z_t, t * self.config.time_scale, cond)
+        return velocity_from_output(self.config.prediction_type, out, z_t, t)
 
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
         z1 = actions
         z0 = torch.randn_like(z1)
         t = torch.rand(z1.shape[0], device=z1.device, dtype=z1.dtype)
-        z_t = t[:, None, None] * z1 + (1 - t[:, None, None]) * z0
-        out = net(z_t, t * self.time_scale, cond)
-        target = z1 - z0 if self.prediction == "velocity" else z1
-        return (out - target) ** 2
+        z_t, velocity = self.path.interpolate(z0, z1, t)
+        out = net(z_t, t * self.config.time_scale, cond)
+        return (out - regression_target(self.config.prediction_type, z1, velocity)) ** 2
 
     @torch.no_grad()
     def sample(
@@ -90,9 +116,9 @@ class EuclideanCFM(FlowObjective):
         generator: torch.Generator | None = None,
     ) -> Tensor:
         batch = cond.shape[0]
-        z = torch.randn((batch, *shape), generator=generator, device=cond.device, dtype=cond.dtype)
-        times = integration_times(num_steps, self.schedule, self.schedule_decay).tolist()
-        for t, t_next in zip(times[:-1], times[1:], strict=True):
-            t_batch = torch.full((batch,), t, device=cond.device, dtype=cond.dtype)
-            z = z + (t_next - t) * self.velocity(net, z, t_batch, cond)
-        return z
+        z0 = self.path.source((batch, *shape), cond, generator)
+
+        def velocity(z: Tensor, t: float) -> Tensor:
+            return self.velocity(net, z, torch.full((batch,), t, device=cond.device, dtype=cond.dtype), cond)
+
+        return euler(z0, velocity, self.path.advance, self.times(num_steps))

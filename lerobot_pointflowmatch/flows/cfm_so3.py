@@ -1,7 +1,7 @@
 """Conditional flow matching with the orientation on SO(3) (the paper's "SO(3) formulation").
 
 xyz and gripper follow the Euclidean straight-line CFM of :mod:`flows.cfm`. The orientation
-flows along geodesics of SO(3):
+flows along geodesics of SO(3) (:class:`.paths.SO3GeodesicPath`):
 
 - start ``R0 ~ IGSO(3)(eps)``, a true isotropic Gaussian on SO(3) centred at the identity
   (see :class:`geometry.so3.IGSO3`);
@@ -11,28 +11,25 @@ flows along geodesics of SO(3):
 - inference: Euler steps ``R <- R Exp(v dt)``, starting from a fresh ``R0``.
 
 The network reads the 10-D layout (xyz, rot6d of ``R_t``, gripper) and outputs 7 values
-per step: xyz (3), angular velocity (3), gripper (1). ``prediction`` applies to the xyz and
+per step: xyz (3), angular velocity (3), gripper (1). ``prediction_type`` applies to the xyz and
 gripper outputs only ("velocity" or the clean "sample", as in :mod:`flows.cfm`); the
 rotation output is always the body angular velocity.
 
-The rot6d action dimensions must reach this objective as real rotations: the processor
-factory calls :meth:`SO3CFM.adjust_action_stats`, which makes min-max normalization the
-identity on them.
+The rot6d action dimensions must reach this objective as real rotations: the objective
+declares them in ``raw_action_dims`` and the processor factory leaves them un-normalized.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
 
-import numpy as np
 import torch
-from lerobot.utils.constants import ACTION
 from torch import Tensor
 
-from lerobot_pointflowmatch.flows.base import FlowObjective, OutputLayout, VelocityNet
-from lerobot_pointflowmatch.flows.cfm import PREDICTIONS
-from lerobot_pointflowmatch.flows.schedules import integration_times
-from lerobot_pointflowmatch.geometry import so3
+from lerobot_pointflowmatch.flows.base import ObjectiveConfig, OutputLayout, VelocityNet
+from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM, regression_target, velocity_from_output
+from lerobot_pointflowmatch.flows.paths import SO3GeodesicPath
+from lerobot_pointflowmatch.flows.solvers import euler
 from lerobot_pointflowmatch.geometry.rotations import (
     GRIPPER,
     ROT6D,
@@ -42,66 +39,46 @@ from lerobot_pointflowmatch.geometry.rotations import (
     rot6d_to_matrix,
 )
 
-if TYPE_CHECKING:
-    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
-
 # Rot6d columns must be unit length to this tolerance for the actions to count as rotations.
 ROTATION_TOLERANCE = 1e-3
 
 
-class SO3CFM(FlowObjective):
-    """Args:
-    time_scale: the network sees ``t * time_scale``.
-    schedule: "uniform" or "exponential" Euler step sizes at inference.
-    schedule_decay: rate of the exponential schedule.
-    prediction: "velocity" or "sample", for the xyz and gripper outputs.
-    noise_scale: eps of the IGSO(3) start distribution.
+@ObjectiveConfig.register_subclass("cfm_so3")
+@dataclass
+class SO3CFMConfig(CFMConfig):
+    """CFM with the orientation flowing along SO(3) geodesics from an IGSO(3) start; xyz and gripper as cfm.
+
+    The fields of :class:`CFMConfig` (``prediction_type`` for the xyz and gripper parts only), and:
+
+    Attributes:
+        noise_scale: eps of the IGSO(3) start rotations. The default 2.0 is close to uniform
+            on SO(3) (the reference code starts from uniform rotations); small values centre
+            the noise at the identity, a poor start when the demos' orientations are far from
+            it (a gripper pointing down is a half-turn away).
     """
 
+    noise_scale: float = 2.0
+
+    def problems(self) -> list[str]:
+        problems = super().problems()
+        if not self.noise_scale > 0:
+            problems.append(f"objective.noise_scale={self.noise_scale} must be > 0 (the IGSO(3) scale eps).")
+        return problems
+
+    @property
+    def objective_class(self) -> type[SO3CFM]:
+        return SO3CFM
+
+
+class SO3CFM(EuclideanCFM):
+    """xyz and gripper on straight paths, the orientation on SO(3) geodesics (module docstring)."""
+
     layout = OutputLayout(xyz=slice(0, 3), rotation=slice(3, 6), gripper=slice(6, 7), rotation_name="rotvec")
+    raw_action_dims = (ROT6D,)
 
-    def __init__(
-        self,
-        time_scale: float = 20.0,
-        schedule: str = "uniform",
-        schedule_decay: float = 4.0,
-        prediction: str = "velocity",
-        noise_scale: float = 2.0,
-    ):
-        if prediction not in PREDICTIONS:
-            raise ValueError(f"Unknown prediction {prediction!r}; choose one of {PREDICTIONS}.")
-        self.time_scale = time_scale
-        self.schedule = schedule
-        self.schedule_decay = schedule_decay
-        self.prediction = prediction
-        self.igso3 = so3.IGSO3(noise_scale)
-        integration_times(1, schedule, schedule_decay)  # fail now on an unknown schedule
-
-    @classmethod
-    def from_config(cls, config: PointFlowMatchConfig) -> SO3CFM:
-        return cls(
-            time_scale=config.time_scale,
-            schedule=config.integration_schedule,
-            schedule_decay=config.schedule_decay,
-            prediction=config.prediction_type,
-            noise_scale=config.so3_noise_scale,
-        )
-
-    @staticmethod
-    def adjust_action_stats(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-        """Set the rot6d action dimensions' min/max to -1/1, which makes LeRobot's MIN_MAX
-        normalization ``2 (x - min) / (max - min) - 1`` (and its inverse) the identity there."""
-        if ACTION not in stats:
-            return stats
-        out = dict(stats)
-        entry = dict(out[ACTION])
-        for key, value in (("min", -1.0), ("max", 1.0)):
-            if key in entry:
-                array = np.array(entry[key], dtype=np.float64, copy=True)
-                array[ROT6D] = value
-                entry[key] = array
-        out[ACTION] = entry
-        return out
+    def __init__(self, config: SO3CFMConfig | None = None):
+        super().__init__(config if config is not None else SO3CFMConfig())
+        self.rotation_path = SO3GeodesicPath(self.config.noise_scale)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -124,12 +101,10 @@ class SO3CFM(FlowObjective):
         Returns:
             (B, H, 4) Euclidean velocity and (B, H, 3) body angular velocity.
         """
-        out = net(self._net_input(euclidean, rotation), t * self.time_scale, cond)
+        out = net(self._net_input(euclidean, rotation), t * self.config.time_scale, cond)
         lay = self.layout
         v = torch.cat([out[..., lay.xyz], out[..., lay.gripper]], dim=-1)
-        if self.prediction == "sample":
-            v = (v - euclidean) / (1 - t).clamp(min=1e-3)[:, None, None]
-        return v, out[..., lay.rotation]
+        return velocity_from_output(self.config.prediction_type, v, euclidean, t), out[..., lay.rotation]
 
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
         batch, horizon, _ = actions.shape
@@ -139,18 +114,17 @@ class SO3CFM(FlowObjective):
             raise ValueError(
                 "cfm_so3 needs the rot6d action dimensions as real rotations (unit columns), got column "
                 f"norms in [{norms.min().item():.3g}, {norms.max().item():.3g}]. Were the actions "
-                "normalized without SO3CFM.adjust_action_stats (make_pointflowmatch_pre_post_processors "
-                "applies it)?"
+                "normalized without leaving SO3CFM.raw_action_dims alone "
+                "(make_pointflowmatch_pre_post_processors does)?"
             )
         e1, r1 = self._euclidean(actions), rot6d_to_matrix(rot6d)
         e0 = torch.randn_like(e1)
-        r0 = self.igso3.sample((batch, horizon), device=actions.device, dtype=actions.dtype)
+        r0 = self.rotation_path.source((batch, horizon), actions)
         t = torch.rand(batch, device=actions.device, dtype=actions.dtype)
-        e_t = t[:, None, None] * e1 + (1 - t[:, None, None]) * e0
-        w = so3.relative_rotvec(r0, r1)  # (B, H, 3)
-        r_t = r0 @ so3.exp(t[:, None, None] * w)
-        out = net(self._net_input(e_t, r_t), t * self.time_scale, cond)
-        e_target = e1 - e0 if self.prediction == "velocity" else e1
+        e_t, e_velocity = self.path.interpolate(e0, e1, t)
+        r_t, w = self.rotation_path.interpolate(r0, r1, t)
+        out = net(self._net_input(e_t, r_t), t * self.config.time_scale, cond)
+        e_target = regression_target(self.config.prediction_type, e1, e_velocity)
         target = torch.cat([e_target[..., :3], w, e_target[..., 3:]], dim=-1)  # the layout's order
         return (out - target) ** 2
 
@@ -166,15 +140,22 @@ class SO3CFM(FlowObjective):
         batch, (horizon, dim) = cond.shape[0], shape
         if dim != 10:
             raise ValueError(f"cfm_so3 samples the 10-D end-effector layout, got shape {shape}.")
-        e = torch.randn((batch, horizon, 4), generator=generator, device=cond.device, dtype=cond.dtype)
-        r = self.igso3.sample((batch, horizon), generator, device=cond.device, dtype=cond.dtype)
-        times = integration_times(num_steps, self.schedule, self.schedule_decay).tolist()
-        for t, t_next in zip(times[:-1], times[1:], strict=True):
-            t_batch = torch.full((batch,), t, device=cond.device, dtype=cond.dtype)
-            v, omega = self.velocity(net, e, r, t_batch, cond)
-            dt = t_next - t
-            e = e + dt * v
-            r = r @ so3.exp(dt * omega)
+        start = (
+            self.path.source((batch, horizon, 4), cond, generator),
+            self.rotation_path.source((batch, horizon), cond, generator),
+        )
+
+        def velocity(state: tuple[Tensor, Tensor], t: float) -> tuple[Tensor, Tensor]:
+            return self.velocity(
+                net, *state, torch.full((batch,), t, device=cond.device, dtype=cond.dtype), cond
+            )
+
+        def advance(
+            state: tuple[Tensor, Tensor], v: tuple[Tensor, Tensor], dt: float
+        ) -> tuple[Tensor, Tensor]:
+            return self.path.advance(state[0], v[0], dt), self.rotation_path.advance(state[1], v[1], dt)
+
+        e, r = euler(start, velocity, advance, self.times(num_steps))
         out = self._net_input(e, r)
         # Remove the float drift of the product of k rotations (~1e-7 per step).
         out[..., ROT6D] = orthonormalize_rot6d(out[..., ROT6D])

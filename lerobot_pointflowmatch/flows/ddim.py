@@ -18,67 +18,81 @@ every diffusers DDIM pipeline.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import torch
 from diffusers import DDIMScheduler
 from torch import Tensor
 
-from lerobot_pointflowmatch.flows.base import FlowObjective, VelocityNet
-
-if TYPE_CHECKING:
-    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.flows.base import (
+    FlowObjective,
+    ObjectiveConfig,
+    VelocityNet,
+    check_config,
+    unknown_choice,
+)
 
 DDIM_PREDICTIONS = ("epsilon", "sample", "v_prediction")
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
 TIMESTEP_SPACINGS = ("trailing", "leading", "linspace")
 
 
-class DDIM(FlowObjective):
-    """Args:
-    train_steps: T, diffusion steps of training (paper: 100).
-    beta_schedule: diffusers beta schedule (paper: "squaredcos_cap_v2").
-    prediction: "epsilon" (paper), "sample" or "v_prediction".
-    clip_sample: clip the clean-sample estimate to [-1, 1] at every step (paper: True);
-        the actions are min-max normalized to that range.
-    timestep_spacing: "trailing" (default, see the module docstring), "leading" or "linspace".
+@ObjectiveConfig.register_subclass("ddim")
+@dataclass
+class DDIMConfig(ObjectiveConfig):
+    """The paper's diffusion baseline: DDPM training, DDIM sampling (diffusers' scheduler).
+
+    Attributes:
+        train_steps: T, diffusion steps of training (paper: 100); k is at most T.
+        beta_schedule: diffusers beta schedule: "squaredcos_cap_v2" (paper), "linear" or
+            "scaled_linear".
+        prediction_type: "epsilon" (paper), "sample" or "v_prediction".
+        clip_sample: clip the clean-sample estimate to [-1, 1] at every step (paper: True);
+            the actions are min-max normalized to that range.
+        timestep_spacing: "trailing" (k = 1 evaluates the network at pure noise and returns its
+            clean-sample estimate), or diffusers' "leading" / "linspace", which start k = 1 at
+            timestep 0.
     """
 
-    def __init__(
-        self,
-        train_steps: int = 100,
-        beta_schedule: str = "squaredcos_cap_v2",
-        prediction: str = "epsilon",
-        clip_sample: bool = True,
-        timestep_spacing: str = "trailing",
-    ):
-        for name, value, allowed in (
-            ("prediction", prediction, DDIM_PREDICTIONS),
-            ("beta_schedule", beta_schedule, BETA_SCHEDULES),
-            ("timestep_spacing", timestep_spacing, TIMESTEP_SPACINGS),
-        ):
-            if value not in allowed:
-                raise ValueError(f"Unknown DDIM {name} {value!r}; choose one of {allowed}.")
-        if train_steps < 1:
-            raise ValueError(f"DDIM train_steps must be >= 1, got {train_steps}")
-        self.train_steps = train_steps
-        self.scheduler = DDIMScheduler(
-            num_train_timesteps=train_steps,
-            beta_schedule=beta_schedule,
-            prediction_type=prediction,
-            clip_sample=clip_sample,
-            set_alpha_to_one=True,
-            timestep_spacing=timestep_spacing,
-        )
+    train_steps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: str = "epsilon"
+    clip_sample: bool = True
+    timestep_spacing: str = "trailing"
 
-    @classmethod
-    def from_config(cls, config: PointFlowMatchConfig) -> DDIM:
-        return cls(
-            train_steps=config.ddim_train_steps,
-            beta_schedule=config.ddim_beta_schedule,
-            prediction=config.ddim_prediction_type,
-            clip_sample=config.ddim_clip_sample,
-            timestep_spacing=config.ddim_timestep_spacing,
+    def problems(self) -> list[str]:
+        problems = [
+            *unknown_choice("prediction_type", self.prediction_type, DDIM_PREDICTIONS),
+            *unknown_choice("beta_schedule", self.beta_schedule, BETA_SCHEDULES),
+            *unknown_choice("timestep_spacing", self.timestep_spacing, TIMESTEP_SPACINGS),
+        ]
+        if self.train_steps < 1:
+            problems.append(f"objective.train_steps={self.train_steps} must be >= 1.")
+        return problems
+
+    @property
+    def max_inference_steps(self) -> int:
+        return self.train_steps  # one DDIM step per training timestep at most
+
+    @property
+    def objective_class(self) -> type[DDIM]:
+        return DDIM
+
+
+class DDIM(FlowObjective):
+    """DDPM training and DDIM sampling with diffusers' scheduler (:class:`DDIMConfig`)."""
+
+    def __init__(self, config: DDIMConfig | None = None):
+        self.config = config if config is not None else DDIMConfig()
+        check_config(self.config)
+        self.train_steps = self.config.train_steps
+        self.scheduler = DDIMScheduler(
+            num_train_timesteps=self.config.train_steps,
+            beta_schedule=self.config.beta_schedule,
+            prediction_type=self.config.prediction_type,
+            clip_sample=self.config.clip_sample,
+            set_alpha_to_one=True,
+            timestep_spacing=self.config.timestep_spacing,
         )
 
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
@@ -106,7 +120,8 @@ class DDIM(FlowObjective):
     ) -> Tensor:
         if not 1 <= num_steps <= self.train_steps:
             raise ValueError(
-                f"num_inference_steps must be in [1, ddim_train_steps={self.train_steps}], got {num_steps}"
+                f"num_inference_steps must be in [1, objective.train_steps={self.train_steps}], "
+                f"got {num_steps}"
             )
         batch = cond.shape[0]
         x = torch.randn((batch, *shape), generator=generator, device=cond.device, dtype=cond.dtype)

@@ -11,10 +11,7 @@ from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_pointflowmatch.flows import OBJECTIVES, FlowObjective
-from lerobot_pointflowmatch.flows.cfm import PREDICTIONS
-from lerobot_pointflowmatch.flows.ddim import BETA_SCHEDULES, DDIM_PREDICTIONS, TIMESTEP_SPACINGS
-from lerobot_pointflowmatch.flows.schedules import SCHEDULES
+from lerobot_pointflowmatch.flows import CFMConfig, ObjectiveConfig, objective_configs
 from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import NORMS
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
@@ -74,35 +71,18 @@ class PointFlowMatchConfig(PreTrainedConfig):
         time_embed_dim: sinusoidal time embedding size (paper: 256).
 
     Objective and inference:
-        objective: "cfm" (Euclidean conditional flow matching, the paper's default), "cfm_so3"
-            (xyz and gripper as "cfm", the orientation flowing along SO(3) geodesics from an
-            IGSO(3) start; the network outputs 7 values per step, see ``flows/cfm_so3.py``) or
-            "ddim" (the paper's diffusion baseline, see ``flows/ddim.py``).
-        prediction_type: for "cfm", and for the xyz and gripper parts of "cfm_so3" (whose
-            rotation output is always the body angular velocity): "sample" (the CPU preset:
-            the network outputs the clean action chunk, from which the velocity follows; the
-            same flow, learned much faster by a small network, see ``flows/cfm.py``) or
-            "velocity" (the paper's: it outputs the velocity). Ignored by "ddim".
-        num_inference_steps: k Euler steps (DDIM steps for "ddim", at most
-            ``ddim_train_steps``) at inference; change it at eval time freely.
-        integration_schedule: "uniform" or "exponential" (steps shrink as exp(-decay i / k),
-            the reference implementation's choice).
-        schedule_decay: the exponential schedule's rate.
-        time_scale: the network sees ``t * time_scale`` (paper: 20); flow objectives only.
+        objective: the training objective and its settings (an :class:`ObjectiveConfig`;
+            ``--policy.objective.type=...`` picks it, ``--policy.objective.<field>=...`` sets its
+            fields; README's objectives table lists them): "cfm" (Euclidean conditional flow
+            matching, the paper's default; the CPU preset predicts the clean chunk, see
+            ``flows/cfm.py``), "cfm_so3" (xyz and gripper as "cfm", the orientation flowing
+            along SO(3) geodesics from an IGSO(3) start; the network outputs 7 values per
+            step) or "ddim" (the paper's diffusion baseline, see ``flows/ddim.py``).
+        num_inference_steps: k Euler steps (DDIM steps for "ddim", at most its
+            ``train_steps``) at inference; change it at eval time freely.
         loss_weight_xyz, loss_weight_rot6d, loss_weight_gripper: per-component weights of the
             squared error (paper: 10, 10, 1); ``loss_weight_rot6d`` weights the rotation part,
             which is the so(3) angular velocity for "cfm_so3".
-        so3_noise_scale: eps of the IGSO(3) start rotations of "cfm_so3". The default 2.0 is
-            close to uniform on SO(3) (the reference code starts from uniform rotations);
-            small values centre the noise at the identity, a poor start when the demos'
-            orientations are far from it (a gripper pointing down is a half-turn away).
-        ddim_train_steps: diffusion steps T of "ddim" (paper: 100).
-        ddim_beta_schedule: "squaredcos_cap_v2" (paper), "linear" or "scaled_linear".
-        ddim_prediction_type: "epsilon" (paper), "sample" or "v_prediction".
-        ddim_clip_sample: clip the clean-sample estimate to [-1, 1] while sampling (paper: True).
-        ddim_timestep_spacing: "trailing" (k = 1 evaluates the network at pure noise and
-            returns its clean-sample estimate), or diffusers' "leading" / "linspace", which
-            start k = 1 at timestep 0.
         mask_loss_for_padding: ignore action steps past the episode end. Off by default:
             LeRobot pads by repeating the last frame, which teaches the policy to stop.
         gripper_range: the gripper action is clipped to this range after unnormalization.
@@ -141,18 +121,8 @@ class PointFlowMatchConfig(PreTrainedConfig):
     n_groups: int = 8
     time_embed_dim: int = 64
 
-    objective: str = "cfm"
-    prediction_type: str = "sample"
+    objective: ObjectiveConfig = field(default_factory=CFMConfig)  # or, in Python, a registered name
     num_inference_steps: int = 10
-    integration_schedule: str = "uniform"
-    schedule_decay: float = 4.0
-    time_scale: float = 20.0
-    so3_noise_scale: float = 2.0
-    ddim_train_steps: int = 100
-    ddim_beta_schedule: str = "squaredcos_cap_v2"
-    ddim_prediction_type: str = "epsilon"
-    ddim_clip_sample: bool = True
-    ddim_timestep_spacing: str = "trailing"
     loss_weight_xyz: float = 10.0
     loss_weight_rot6d: float = 10.0
     loss_weight_gripper: float = 1.0
@@ -186,34 +156,25 @@ class PointFlowMatchConfig(PreTrainedConfig):
             problems.append(f"n_obs_steps={self.n_obs_steps} must be >= 1.")
         if self.frame_stride < 1:
             problems.append(f"frame_stride={self.frame_stride} must be >= 1.")
-        if self.objective not in OBJECTIVES:
-            problems.append(f"objective={self.objective!r} is unknown; choose one of {sorted(OBJECTIVES)}.")
-        if self.prediction_type not in PREDICTIONS:
+        if isinstance(self.objective, str):  # in Python, a name stands for that objective's defaults
+            known = objective_configs()
+            if self.objective in known:
+                self.objective = known[self.objective]()
+        if not isinstance(self.objective, ObjectiveConfig):
             problems.append(
-                f"prediction_type={self.prediction_type!r} is unknown; choose one of {PREDICTIONS}."
+                f"objective={self.objective!r} is unknown; choose one of {sorted(objective_configs())} "
+                "(--policy.objective.type=...)."
             )
-        if self.integration_schedule not in SCHEDULES:
-            problems.append(
-                f"integration_schedule={self.integration_schedule!r} is unknown; choose one of {SCHEDULES}."
-            )
+        else:
+            problems.extend(self.objective.problems())
+            most = self.objective.max_inference_steps
+            if most is not None and self.num_inference_steps > most:
+                problems.append(
+                    f"num_inference_steps={self.num_inference_steps} exceeds {most}, the most the "
+                    f"'{self.objective.type}' objective takes (one step per training timestep)."
+                )
         if self.num_inference_steps < 1:
             problems.append(f"num_inference_steps={self.num_inference_steps} must be >= 1.")
-        if not self.so3_noise_scale > 0:
-            problems.append(f"so3_noise_scale={self.so3_noise_scale} must be > 0 (the IGSO(3) scale eps).")
-        if self.ddim_train_steps < 1:
-            problems.append(f"ddim_train_steps={self.ddim_train_steps} must be >= 1.")
-        elif self.objective == "ddim" and self.num_inference_steps > self.ddim_train_steps:
-            problems.append(
-                f"num_inference_steps={self.num_inference_steps} exceeds ddim_train_steps="
-                f"{self.ddim_train_steps}: DDIM can take at most one step per training timestep."
-            )
-        for name, allowed in (
-            ("ddim_beta_schedule", BETA_SCHEDULES),
-            ("ddim_prediction_type", DDIM_PREDICTIONS),
-            ("ddim_timestep_spacing", TIMESTEP_SPACINGS),
-        ):
-            if getattr(self, name) not in allowed:
-                problems.append(f"{name}={getattr(self, name)!r} is unknown; choose one of {allowed}.")
         if self.pointnet_norm not in NORMS:
             problems.append(f"pointnet_norm={self.pointnet_norm!r} is unknown; choose one of {NORMS}.")
         bad_widths = [w for w in self.down_dims if w % self.n_groups]
@@ -233,11 +194,6 @@ class PointFlowMatchConfig(PreTrainedConfig):
     def point_dim(self) -> int:
         """Channels per point: 3 (xyz) or 6 (xyz + rgb)."""
         return 6 if self.use_color else 3
-
-    @property
-    def objective_class(self) -> type[FlowObjective]:
-        """The class of ``objective`` (its ``from_config`` builds it)."""
-        return OBJECTIVES[self.objective]
 
     @property
     def observation_delta_indices(self) -> list[int]:

@@ -18,7 +18,7 @@ from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
-from lerobot_pointflowmatch.flows import OBJECTIVES, FlowObjective
+from lerobot_pointflowmatch.flows import FlowObjective
 from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
@@ -27,10 +27,8 @@ from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 
 def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
-    """The training objective named by ``config.objective``, built from the config."""
-    if config.objective not in OBJECTIVES:
-        raise ValueError(f"Unknown objective {config.objective!r}; choose one of {sorted(OBJECTIVES)}.")
-    return OBJECTIVES[config.objective].from_config(config)
+    """The training objective ``config.objective`` describes."""
+    return config.objective.build()
 
 
 class PointFlowMatchModel(nn.Module):
@@ -327,7 +325,7 @@ PointFlowMatch (Chisari et al., *Learning Robotic Manipulation Policies from Poi
 with Conditional Flow Matching*, CoRL 2024), from the `lerobot_policy_pointflowmatch` plugin
 (not built into LeRobot). A PointNet encodes the last {{ config.n_obs_steps }} point clouds and
 end-effector states; a conditional 1D U-Net trained by flow matching
-(`{{ config.objective }}`) generates {{ config.horizon }} future 10-D end-effector targets
+(`{{ config.objective.type }}`) generates {{ config.horizon }} future 10-D end-effector targets
 (xyz, rot6d, gripper) in {{ config.num_inference_steps }} integration steps
 (`--policy.num_inference_steps` changes that at eval time).
 

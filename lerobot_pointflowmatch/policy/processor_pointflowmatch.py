@@ -21,7 +21,11 @@ from lerobot.processor import (
     UnnormalizerProcessorStep,
 )
 from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
-from lerobot.utils.constants import POLICY_POSTPROCESSOR_DEFAULT_NAME, POLICY_PREPROCESSOR_DEFAULT_NAME
+from lerobot.utils.constants import (
+    ACTION,
+    POLICY_POSTPROCESSOR_DEFAULT_NAME,
+    POLICY_PREPROCESSOR_DEFAULT_NAME,
+)
 
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 from lerobot_pointflowmatch.processor.config import pointcloud_steps
@@ -58,6 +62,33 @@ def widen_small_ranges(
     return out
 
 
+def leave_unnormalized(
+    stats: dict[str, dict[str, Any]], key: str, dims: tuple[slice, ...]
+) -> dict[str, dict[str, Any]]:
+    """Set ``key``'s min/max statistics to -1/1 on ``dims``, which makes LeRobot's MIN_MAX
+    normalization ``2 (x - min) / (max - min) - 1`` (and its inverse) the identity there.
+
+    Args:
+        stats: ``{key: {"min": ..., "max": ..., ...}}`` as numpy arrays.
+        key: the feature, e.g. ``action``.
+        dims: slices of its last dimension to leave in their own units.
+    Returns:
+        A copy of ``stats`` with those entries replaced.
+    """
+    if not dims or key not in stats:
+        return stats
+    out = dict(stats)
+    entry = dict(out[key])
+    for name, value in (("min", -1.0), ("max", 1.0)):
+        if name in entry:
+            array = np.array(entry[name], dtype=np.float64, copy=True)
+            for dim in dims:
+                array[dim] = value
+            entry[name] = array
+    out[key] = entry
+    return out
+
+
 def make_pointflowmatch_pre_post_processors(
     config: PointFlowMatchConfig,
     dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
@@ -83,7 +114,8 @@ def make_pointflowmatch_pre_post_processors(
             list(features),
             config.min_normalization_range,
         )
-        dataset_stats = config.objective_class.adjust_action_stats(dataset_stats)  # e.g. cfm_so3: raw rot6d
+        raw = config.objective.objective_class.raw_action_dims  # e.g. cfm_so3: real rotations
+        dataset_stats = leave_unnormalized(dataset_stats, ACTION, raw)
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
         AddBatchDimensionProcessorStep(),

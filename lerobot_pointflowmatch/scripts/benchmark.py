@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
         method = METHODS[name]
         if method.objective and method.objective not in objectives:
             message = (
-                f"{name}: --policy.objective={method.objective} is not available in this installation "
+                f"{name}: --policy.objective.type={method.objective} is not available in this installation "
                 f"(objectives: {sorted(objectives)}); skipped"
             )
             step(f"SKIP {message}")

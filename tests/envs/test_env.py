@@ -12,8 +12,7 @@ import lerobot_pointflowmatch  # noqa: F401  (registers the gym ids and the EnvC
 from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
 from lerobot_pointflowmatch.envs.registration import gym_id
 from lerobot_pointflowmatch.envs.rendering import depth_to_world_points
-from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
-from lerobot_pointflowmatch.envs.tasks.base import TABLE_CLEARANCE
+from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE, TASKS, make_task
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 TASK = "close_door"

@@ -11,7 +11,15 @@ import torch
 from policy_helpers import build, episode_samples, tiny_config
 
 from lerobot_pointflowmatch import PointFlowMatchConfig
-from lerobot_pointflowmatch.flows import DDIM, OBJECTIVES, SO3CFM, EuclideanCFM
+from lerobot_pointflowmatch.flows import (
+    DDIM,
+    SO3CFM,
+    CFMConfig,
+    DDIMConfig,
+    EuclideanCFM,
+    SO3CFMConfig,
+    objective_configs,
+)
 from lerobot_pointflowmatch.geometry import so3
 from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
@@ -50,10 +58,10 @@ def test_so3_ideal_velocity_lands_on_the_target_for_any_k(prediction):
     steps, also from a start a half-turn away. Integrating in the space frame would not."""
     target = end_effector_target()
     r1 = rot6d_to_matrix(target[..., 3:9])
-    objective = SO3CFM(prediction=prediction, schedule="exponential")
+    objective = SO3CFM(SO3CFMConfig(prediction_type=prediction, integration_schedule="exponential"))
 
     def ideal(x, time, cond):
-        t = (time / objective.time_scale)[:, None, None]
+        t = (time / objective.config.time_scale)[:, None, None]
         e, e1 = SO3CFM._euclidean(x), SO3CFM._euclidean(target)
         v = (e1 - e) / (1 - t) if prediction == "velocity" else e1.expand_as(e)
         omega = so3.relative_rotvec(rot6d_to_matrix(x[..., 3:9]), r1) / (1 - t)
@@ -70,12 +78,12 @@ def test_so3_loss_uses_the_geodesic_and_the_body_frame_target():
     target = end_effector_target(batch=2)
     r1 = rot6d_to_matrix(target[..., 3:9])
     r0 = fixed_rotations(2 * H, 2).reshape(2, H, 3, 3)
-    objective = SO3CFM(prediction="velocity")
-    objective.igso3.sample = lambda *args, **kwargs: r0  # a known start
+    objective = SO3CFM(SO3CFMConfig(prediction_type="velocity"))
+    objective.rotation_path.igso3.sample = lambda *args, **kwargs: r0  # a known start
     captured = {}
 
     def recorder(x, time, cond):
-        captured["x"], captured["t"] = x, time / objective.time_scale
+        captured["x"], captured["t"] = x, time / objective.config.time_scale
         return torch.zeros(*x.shape[:2], objective.layout.dim)
 
     torch.manual_seed(0)
@@ -100,7 +108,7 @@ def test_so3_loss_uses_the_geodesic_and_the_body_frame_target():
 def test_so3_refuses_normalized_rotations():
     actions = end_effector_target(batch=2)
     actions[..., 3:9] = actions[..., 3:9] * 0.5 + 0.2  # what min-max normalization does to rot6d
-    with pytest.raises(ValueError, match="adjust_action_stats"):
+    with pytest.raises(ValueError, match="raw_action_dims"):
         SO3CFM().loss(lambda x, t, c: torch.zeros(*x.shape[:2], 7), actions, torch.zeros(2, 1))
 
 
@@ -186,7 +194,7 @@ def test_ddim_with_a_perfect_network_lands_on_the_sample(k):
 
 def test_ddim_leading_spacing_starts_k1_at_timestep_zero():
     calls: list = []
-    objective = DDIM(timestep_spacing="leading")
+    objective = DDIM(DDIMConfig(timestep_spacing="leading"))
     net = oracle_epsilon(torch.zeros(1, H, 10), objective, calls)
     objective.sample(net, torch.zeros(1, 1), (H, 10), num_steps=1)
     assert calls[0].tolist() == [0]
@@ -211,19 +219,27 @@ def test_ddim_loss_regresses_the_noise_at_integer_timesteps():
     torch.testing.assert_close(captured["x"], a.sqrt() * x0 + (1 - a).sqrt() * noise, atol=1e-6, rtol=0)
     torch.testing.assert_close(loss, noise**2)
     with pytest.raises(ValueError, match="num_inference_steps must be in"):
-        DDIM(train_steps=10).sample(recorder, torch.zeros(1, 1), (H, 10), num_steps=11)
+        DDIM(DDIMConfig(train_steps=10)).sample(recorder, torch.zeros(1, 1), (H, 10), num_steps=11)
 
 
 # ------------------------------------------------------ one interface, config
+SETTINGS = {
+    "cfm": CFMConfig(time_scale=5.0),
+    "cfm_so3": SO3CFMConfig(noise_scale=0.7, time_scale=5.0),
+    "ddim": DDIMConfig(train_steps=50),
+}
+
+
 @pytest.mark.parametrize(
     "objective, cls, out_dim", [("cfm", EuclideanCFM, 10), ("cfm_so3", SO3CFM, 7), ("ddim", DDIM, 10)]
 )
 def test_make_objective_builds_each_from_the_config(objective, cls, out_dim):
-    config = tiny_config(objective=objective, so3_noise_scale=0.7, ddim_train_steps=50, time_scale=5.0)
+    config = tiny_config(objective=SETTINGS[objective])
     built = make_objective(config)
-    assert type(built) is cls and OBJECTIVES[objective] is cls and built.layout.dim == out_dim
+    assert type(built) is cls and objective_configs()[objective] is type(SETTINGS[objective])
+    assert built.layout.dim == out_dim and config.objective.type == objective
     if cls is SO3CFM:
-        assert built.igso3.eps == 0.7 and built.time_scale == 5.0
+        assert built.rotation_path.igso3.eps == 0.7 and built.config.time_scale == 5.0
     if cls is DDIM:
         assert built.train_steps == 50 and built.scheduler.config.prediction_type == "epsilon"
         assert (
@@ -231,7 +247,7 @@ def test_make_objective_builds_each_from_the_config(objective, cls, out_dim):
         )
 
 
-@pytest.mark.parametrize("objective", sorted(OBJECTIVES))
+@pytest.mark.parametrize("objective", sorted(objective_configs()))
 @pytest.mark.parametrize("k", [1, 3])
 def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
     """An untrained network: finite (B, H, 10) samples; cfm_so3 gives rotations directly,
@@ -271,12 +287,18 @@ def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"so3_noise_scale": 0.0}, "so3_noise_scale=0.0 must be > 0"),
-        ({"ddim_train_steps": 0}, "ddim_train_steps=0 must be >= 1"),
-        ({"objective": "ddim", "num_inference_steps": 101}, "exceeds ddim_train_steps=100"),
-        ({"ddim_beta_schedule": "cosine"}, "ddim_beta_schedule='cosine' is unknown"),
-        ({"ddim_prediction_type": "velocity"}, "ddim_prediction_type='velocity' is unknown"),
-        ({"ddim_timestep_spacing": "uniform"}, "ddim_timestep_spacing='uniform' is unknown"),
+        ({"objective": SO3CFMConfig(noise_scale=0.0)}, "objective.noise_scale=0.0 must be > 0"),
+        ({"objective": DDIMConfig(train_steps=0)}, "objective.train_steps=0 must be >= 1"),
+        ({"objective": "ddim", "num_inference_steps": 101}, "exceeds 100, the most the 'ddim' objective"),
+        ({"objective": DDIMConfig(beta_schedule="cosine")}, "objective.beta_schedule='cosine' is unknown"),
+        (
+            {"objective": DDIMConfig(prediction_type="velocity")},
+            "objective.prediction_type='velocity' is unknown",
+        ),
+        (
+            {"objective": DDIMConfig(timestep_spacing="uniform")},
+            "objective.timestep_spacing='uniform' is unknown",
+        ),
         ({"objective": "flow"}, "objective='flow' is unknown"),
     ],
 )

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from lerobot_pointflowmatch.flows.cfm import EuclideanCFM
+from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM
 from lerobot_pointflowmatch.flows.schedules import integration_times
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
@@ -52,7 +52,7 @@ def test_cfm_target_and_exact_sampling():
         t = (time / 20.0)[:, None, None]
         return (target - x) / (1 - t)
 
-    objective = EuclideanCFM(schedule="exponential")
+    objective = EuclideanCFM(CFMConfig(prediction_type="velocity", integration_schedule="exponential"))
     for k in (1, 2, 5):
         sample = objective.sample(ideal, torch.zeros(3, 1), (4, 10), num_steps=k)
         torch.testing.assert_close(sample, target.expand(3, -1, -1), atol=1e-5, rtol=0)
@@ -81,11 +81,11 @@ def test_cfm_sample_prediction_is_the_same_flow():
     def clean(x, time, cond):
         return target.expand_as(x)
 
-    objective = EuclideanCFM(prediction="sample", schedule="uniform")
+    objective = EuclideanCFM(CFMConfig(prediction_type="sample", integration_schedule="uniform"))
     for k in (1, 3, 8):
         sample = objective.sample(clean, torch.zeros(2, 1), (4, 10), num_steps=k)
         torch.testing.assert_close(sample, target.expand(2, -1, -1), atol=1e-5, rtol=0)
     zero = objective.loss(lambda x, t, c: torch.zeros_like(x), target.expand(3, -1, -1), torch.zeros(3, 1))
     torch.testing.assert_close(zero, (target**2).expand(3, -1, -1))
-    with pytest.raises(ValueError, match="Unknown prediction"):
-        EuclideanCFM(prediction="epsilon")
+    with pytest.raises(ValueError, match="objective.prediction_type='epsilon' is unknown"):
+        EuclideanCFM(CFMConfig(prediction_type="epsilon"))

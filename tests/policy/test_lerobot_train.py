@@ -36,7 +36,7 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
     run_train(
         [
             "--policy.type=pointflowmatch",
-            f"--policy.objective={objective}",
+            f"--policy.objective.type={objective}",
             "--dataset.repo_id=local/pfm_synthetic_reach",
             f"--dataset.root={dataset_root}",
             "--policy.device=cpu",
@@ -58,7 +58,11 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
     assert {"config.json", "model.safetensors", "train_config.json"} <= files
     assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= files
     config = json.loads((model_dir / "config.json").read_text())
-    assert config["type"] == "pointflowmatch" and config["horizon"] == 8 and config["objective"] == objective
+    assert (
+        config["type"] == "pointflowmatch"
+        and config["horizon"] == 8
+        and config["objective"]["type"] == objective
+    )
 
     from lerobot.policies.factory import make_pre_post_processors
 

@@ -10,6 +10,7 @@ import torch
 from policy_helpers import N_POINTS, build, episode_samples, tiny_config, train
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
+from lerobot_pointflowmatch.flows import CFMConfig
 from lerobot_pointflowmatch.geometry.rotations import rot6d_to_matrix
 
 
@@ -230,7 +231,7 @@ def test_wrong_training_shapes_are_named(trained):
         ({"horizon": 10}, "horizon=10 is not compatible with down_dims"),
         ({"n_action_steps": 9, "horizon": 8}, "n_action_steps=9"),
         ({"objective": "sde"}, "objective='sde' is unknown"),
-        ({"integration_schedule": "cosine"}, "integration_schedule='cosine'"),
+        ({"objective": CFMConfig(integration_schedule="cosine")}, "integration_schedule='cosine'"),
         ({"pointnet_norm": "group"}, "pointnet_norm='group'"),
         ({"down_dims": (12, 24)}, "not divisible by n_groups"),
         ({"num_inference_steps": 0}, "num_inference_steps=0"),

@@ -30,7 +30,6 @@ import torch
 
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
 from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
