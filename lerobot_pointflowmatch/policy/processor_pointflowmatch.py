@@ -23,13 +23,14 @@ from lerobot.processor import (
 from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 from lerobot.utils.constants import (
     ACTION,
+    OBS_STATE,
     POLICY_POSTPROCESSOR_DEFAULT_NAME,
     POLICY_PREPROCESSOR_DEFAULT_NAME,
 )
 
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 from lerobot_pointflowmatch.processor.config import pointcloud_steps
-from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep
+from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep, StateInputStep
 
 
 def widen_small_ranges(
@@ -98,7 +99,8 @@ def make_pointflowmatch_pre_post_processors(
 ]:
     """Build the pipelines.
 
-    Pre-processing: rename keys -> add a batch dimension -> move to the device -> the
+    Pre-processing: rename keys -> the state as a float32 (B, S) tensor of the policy's width
+    -> add a batch dimension -> move to the device -> the
     point-cloud steps of ``config.cloud`` (depth to points, bring the cloud to (B, N, C) at
     the policy's key and reject bad clouds, crop, voxel, outliers, sampling; on the policy's
     device) -> normalize state, cloud and action (min-max with the dataset's statistics,
@@ -118,6 +120,7 @@ def make_pointflowmatch_pre_post_processors(
         dataset_stats = leave_unnormalized(dataset_stats, ACTION, raw)
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
+        StateInputStep(key=OBS_STATE, state_dim=config.input_features[OBS_STATE].shape[0]),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
         *pointcloud_steps(config.cloud, config.pointcloud_key, config.use_color),

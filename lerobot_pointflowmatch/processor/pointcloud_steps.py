@@ -57,12 +57,18 @@ def _get_cloud(observation: dict[str, Any], key: str, step: str) -> Tensor:
         raise ValueError(
             f"{step}: '{key}' must be (..., N, 3) or (..., N, 6), got shape {tuple(cloud.shape)}."
         )
+    if cloud.shape[-2] == 0:
+        raise pc.EmptyPointCloudError(
+            f"{step}: '{key}' is an empty point cloud (shape {tuple(cloud.shape)})."
+        )
     if not cloud.is_floating_point():
         cloud = cloud.float()
     return cloud
 
 
 def _as_matrix(value: Any, size: int, what: str) -> Tensor:
+    """A (..., size, size) float32 camera matrix, checked: a 3x3 pinhole matrix needs positive
+    focal lengths, a 4x4 camera-to-world pose must be a rigid transform."""
     matrix = torch.as_tensor(value, dtype=torch.float32)
     if matrix.shape[-2:] != (size, size):
         raise ValueError(
@@ -70,6 +76,24 @@ def _as_matrix(value: Any, size: int, what: str) -> Tensor:
         )
     if not bool(torch.isfinite(matrix).all()):
         raise ValueError(f"{what} contains NaN or infinite values.")
+    if size == 3:
+        focal = matrix[..., [0, 1], [0, 1]]
+        if not bool((focal > 0).all()):
+            raise ValueError(
+                f"{what} needs positive focal lengths fx, fy (entries [0, 0] and [1, 1]), got "
+                f"{focal.reshape(-1, 2).tolist()}: every pixel would become a missing point."
+            )
+    else:
+        rotation, last_row = matrix[..., :3, :3], matrix[..., 3, :]
+        identity = torch.eye(3).expand_as(rotation)
+        orthonormal = torch.allclose(rotation @ rotation.transpose(-1, -2), identity, atol=1e-3)
+        proper = bool((torch.linalg.det(rotation) > 0).all())
+        bottom = torch.allclose(last_row, torch.tensor([0.0, 0.0, 0.0, 1.0]).expand_as(last_row))
+        if not (orthonormal and proper and bottom):
+            raise ValueError(
+                f"{what} must be a rigid transform: an orthonormal rotation with determinant +1 in the "
+                "top-left 3x3, the translation in the last column, and a last row [0, 0, 0, 1]."
+            )
     return matrix
 
 

@@ -59,6 +59,8 @@ class PointCloudInputStep(ObservationProcessorStep):
             observation = dict(observation)
             observation[self.pointcloud_key] = observation.pop(source)
         cloud = torch.as_tensor(observation[self.pointcloud_key])
+        if cloud.is_floating_point():
+            cloud = cloud.float()  # float64 (numpy, open3d) and float16 alike: the policy is float32
         if cloud.ndim == 2:
             cloud = cloud.unsqueeze(0)
         if self.allow_missing_points and cloud.is_floating_point():
@@ -87,6 +89,50 @@ class PointCloudInputStep(ObservationProcessorStep):
         return features
 
 
+@ProcessorStepRegistry.register(name="pointflowmatch_state_input")
+@dataclass
+class StateInputStep(ObservationProcessorStep):
+    """Bring the robot state to a float32 tensor of the policy's width, before anything else.
+
+    Accepts numpy arrays and tensors of any float dtype (float64 from numpy, float16), with or
+    without a batch dimension: (S,) gets one. A state of the wrong width is a ValueError that
+    names the key, the expected and the received shape (instead of a size mismatch deep in
+    the normalizer).
+
+    Attributes:
+        key: the state's observation key.
+        state_dim: S, the width the policy was trained on.
+    """
+
+    key: str = "observation.state"
+    state_dim: int = 10
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        if self.key not in observation:
+            raise KeyError(f"The observation has no '{self.key}'; its keys are {sorted(observation)}.")
+        state = torch.as_tensor(observation[self.key])
+        if not (state.is_floating_point() or state.dtype in (torch.int32, torch.int64)):
+            raise TypeError(f"'{self.key}' must be numeric, got {state.dtype}.")
+        if state.ndim == 0 or state.shape[-1] != self.state_dim:
+            raise ValueError(
+                f"'{self.key}' has shape {tuple(state.shape)}; the policy expects ({self.state_dim},) per "
+                f"frame (optionally batched: (B, {self.state_dim}))."
+            )
+        if state.ndim == 1:
+            state = state.unsqueeze(0)
+        observation = dict(observation)
+        observation[self.key] = state.float()
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {"key": self.key, "state_dim": self.state_dim}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
 @ProcessorStepRegistry.register(name="pointflowmatch_end_effector_action")
 @dataclass
 class EndEffectorActionStep(PolicyActionProcessorStep):
@@ -101,6 +147,11 @@ class EndEffectorActionStep(PolicyActionProcessorStep):
     def action(self, action: Tensor) -> Tensor:
         if action.shape[-1] != 10:
             raise ValueError(f"Expected 10-D end-effector actions, got shape {tuple(action.shape)}.")
+        if not bool(torch.isfinite(action).all()):
+            raise ValueError(
+                f"'action' has NaN or infinite values ({int((~torch.isfinite(action)).any(-1).sum())} of "
+                f"{action[..., 0].numel()} actions); no robot command is made from it."
+            )
         out = action.clone()
         out[..., ROT6D] = orthonormalize_rot6d(action[..., ROT6D])
         out[..., GRIPPER] = action[..., GRIPPER].clamp(*self.gripper_range)

@@ -500,7 +500,9 @@ def test_saved_pipeline_gives_identical_clouds_in_a_fresh_process(tmp_path: Path
     post.save_pretrained(tmp_path)
     saved = json.loads((tmp_path / "policy_preprocessor.json").read_text())
     names = [s.get("registry_name") for s in saved["steps"]]
-    assert names[3:] == [
+    # After LeRobot's rename step and our state step, its batch and device steps.
+    assert names[1] == "pointflowmatch_state_input"
+    assert names[4:] == [
         "pointflowmatch_depth_to_pointcloud",
         "pointflowmatch_pointcloud_input",
         "pointflowmatch_pointcloud_crop",

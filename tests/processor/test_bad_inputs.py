@@ -1,0 +1,115 @@
+"""What users and robots really pass: float64/float16 arrays with or without a batch dim are
+accepted; wrong widths, empty clouds, impossible cameras and non-finite actions are errors that
+name the key or the problem (never a crash deep inside torch or a silent wrong answer)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from policy_helpers import N_POINTS, build, episode_samples, tiny_config
+
+from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
+from lerobot_pointflowmatch.processor.pointcloud_steps import (
+    DepthCamera,
+    DepthToPointCloudStep,
+    PointCloudCropStep,
+    PointCloudSampleStep,
+    StatisticalOutlierRemovalStep,
+    VoxelDownsampleStep,
+)
+from lerobot_pointflowmatch.processor.steps import PointCloudInputStep
+
+KEY = "observation.pointcloud"
+
+
+@pytest.fixture(scope="module")
+def policy_and_processors():
+    config = tiny_config()
+    policy, pre, post = build(config, episode_samples(range(2), config))
+    return policy.eval(), pre, post
+
+
+def cloud_like(kind: str, dtype):
+    cloud = np.random.default_rng(0).uniform(-0.3, 0.3, (N_POINTS, 3)).astype(dtype)
+    return cloud if kind == "numpy" else torch.from_numpy(cloud)
+
+
+@pytest.mark.parametrize("kind", ["numpy", "torch"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float16, np.float32])
+@pytest.mark.parametrize("batched", [False, True])
+def test_any_float_dtype_array_or_tensor_with_or_without_batch(policy_and_processors, kind, dtype, batched):
+    policy, pre, post = policy_and_processors
+    state, cloud = np.zeros(10, dtype=dtype), cloud_like("numpy", dtype)
+    if batched:
+        state, cloud = state[None], cloud[None]
+    if kind == "torch":
+        state, cloud = torch.from_numpy(state), torch.from_numpy(cloud)
+    policy.reset()
+    processed = pre({"observation.state": state, KEY: cloud})
+    assert processed["observation.state"].dtype == processed[KEY].dtype == torch.float32
+    action = post(policy.select_action(processed))
+    assert action.shape == (1, 10) and action.dtype == torch.float32 and bool(torch.isfinite(action).all())
+
+
+def test_a_state_of_the_wrong_width_names_the_key_and_both_shapes(policy_and_processors):
+    _, pre, _ = policy_and_processors
+    with pytest.raises(ValueError, match=r"'observation.state' has shape \(9,\); the policy expects \(10,\)"):
+        pre({"observation.state": torch.zeros(9), KEY: cloud_like("torch", np.float32)})
+
+
+def test_the_post_processor_rejects_non_finite_actions(policy_and_processors):
+    _, _, post = policy_and_processors
+    action = torch.zeros(2, 10)
+    action[1, 4] = float("nan")
+    with pytest.raises(ValueError, match=r"'action' has NaN or infinite values \(1 of 2 actions\)"):
+        post(action)
+
+
+EMPTY_STEPS = [
+    PointCloudInputStep(allow_missing_points=True),
+    PointCloudCropStep(low=(-1, -1, -1), high=(1, 1, 1)),
+    VoxelDownsampleStep(voxel_size=0.01),
+    StatisticalOutlierRemovalStep(num_neighbors=4),
+    PointCloudSampleStep(num_points=8),
+]
+
+
+@pytest.mark.parametrize("step", EMPTY_STEPS, ids=lambda s: type(s).__name__)
+def test_every_step_on_its_own_refuses_an_empty_cloud(step):
+    with pytest.raises(ValueError, match=rf"'{KEY}' is an empty point cloud \(shape \(1, 0, 3\)\)") as error:
+        step.observation({KEY: torch.zeros(1, 0, 3)})
+    if not isinstance(step, PointCloudInputStep):
+        assert isinstance(error.value, EmptyPointCloudError)
+
+
+K = [[100.0, 0, 16], [0, 100.0, 16], [0, 0, 1]]
+POSE = np.eye(4).tolist()
+
+
+@pytest.mark.parametrize(
+    "intrinsics, cam_to_world, message",
+    [
+        ([[0.0, 0, 16], [0, 100.0, 16], [0, 0, 1]], POSE, "positive focal lengths"),
+        ([[100.0, 0, 16], [0, -5.0, 16], [0, 0, 1]], POSE, "positive focal lengths"),
+        (K, (np.eye(4) * 2).tolist(), "must be a rigid transform"),  # a scaled "rotation"
+        (K, np.diag([1.0, 1.0, -1.0, 1.0]).tolist(), "must be a rigid transform"),  # a reflection
+        (K, [[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]], "must be a rigid transform"),
+    ],
+)
+def test_impossible_cameras_are_refused_by_name(intrinsics, cam_to_world, message):
+    with pytest.raises(ValueError, match=rf"camera 'observation.depth' .*{message}"):
+        DepthCamera("observation.depth", intrinsics=intrinsics, cam_to_world=cam_to_world)
+    # The same check applies to matrices that arrive with the observation (a moving camera).
+    step = DepthToPointCloudStep(
+        cameras=[
+            DepthCamera("observation.depth", intrinsics_key="observation.K", cam_to_world_key="observation.T")
+        ]
+    )
+    observation = {
+        "observation.depth": torch.ones(32, 32),
+        "observation.K": torch.tensor(intrinsics),
+        "observation.T": torch.tensor(cam_to_world),
+    }
+    with pytest.raises(ValueError, match=message):
+        step.observation(observation)
