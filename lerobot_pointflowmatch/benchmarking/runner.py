@@ -113,12 +113,6 @@ def check_trainings_from(settings: dict) -> None:
         raise SystemExit(f"--trainings-from {source} was trained with another budget ({changes}).")
 
 
-def available_objectives() -> set[str]:
-    from lerobot_pointflowmatch.flows import objective_configs
-
-    return set(objective_configs())
-
-
 # ----------------------------------------------------------------------------- commands
 def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
     size = str(settings["image_size"])
@@ -149,7 +143,7 @@ def train_command(
             "--policy.type=pointflowmatch",
             f"--policy.objective.type={method.objective}",
             *settings["pfm_flags"],
-            *settings.get("objective_flags", {}).get(method.objective, []),
+            *settings["objective_flags"].get(method.objective, []),
         ]
     else:
         policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings["diffusion_flags"]]

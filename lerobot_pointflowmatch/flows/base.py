@@ -10,7 +10,6 @@ Objectives compose the pieces of :mod:`.paths` (how noise is carried to data) an
 
 from __future__ import annotations
 
-import abc
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, Protocol
@@ -57,7 +56,7 @@ class VelocityNet(Protocol):
 
 
 @dataclass
-class ObjectiveConfig(draccus.ChoiceRegistry, abc.ABC):
+class ObjectiveConfig(draccus.ChoiceRegistry, ABC):
     """The settings of one objective, nested in the policy config as ``objective``.
 
     ``--policy.objective.type=<name>`` picks the objective (``cfm`` when not given),

@@ -26,7 +26,7 @@ from lerobot.processor import EnvTransition, ObservationProcessorStep, Processor
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry import pointcloud as pc
-from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
+from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD, PassFeatures
 
 # --------------------------------------------------------------------------- helpers
 
@@ -95,13 +95,6 @@ def _as_matrix(value: Any, size: int, what: str) -> Tensor:
                 "top-left 3x3, the translation in the last column, and a last row [0, 0, 0, 1]."
             )
     return matrix
-
-
-class _PassFeatures:
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
 
 
 # On the CPU the batch is processed a few clouds at a time: each elementwise pass then
@@ -191,7 +184,7 @@ class DepthCamera:
 
 @ProcessorStepRegistry.register(name="pointflowmatch_depth_to_pointcloud")
 @dataclass
-class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
+class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
     """Back-project each camera's depth to world-frame points and merge the cameras.
 
     Writes ``output_key`` as (..., sum of H*W, 3 or 6), the leading dims those of the depth
@@ -334,7 +327,7 @@ class DepthToPointCloudStep(_PassFeatures, ObservationProcessorStep):
 
 @ProcessorStepRegistry.register(name="pointflowmatch_pointcloud_crop")
 @dataclass
-class PointCloudCropStep(_PassFeatures, _CloudStep):
+class PointCloudCropStep(PassFeatures, _CloudStep):
     """Keep the points inside the axis-aligned box ``low <= xyz <= high`` (world frame).
 
     Points outside become missing (NaN rows). A cloud left empty raises
@@ -371,7 +364,7 @@ class PointCloudCropStep(_PassFeatures, _CloudStep):
 
 @ProcessorStepRegistry.register(name="pointflowmatch_voxel_downsample")
 @dataclass
-class VoxelDownsampleStep(_PassFeatures, _CloudStep):
+class VoxelDownsampleStep(PassFeatures, _CloudStep):
     """One point per occupied voxel of a world-fixed grid (its centroid, colour included).
 
     The output has as many rows as the batch's fullest cloud; the others are padded with
@@ -396,7 +389,7 @@ class VoxelDownsampleStep(_PassFeatures, _CloudStep):
 
 @ProcessorStepRegistry.register(name="pointflowmatch_statistical_outlier_removal")
 @dataclass
-class StatisticalOutlierRemovalStep(_PassFeatures, _CloudStep):
+class StatisticalOutlierRemovalStep(PassFeatures, _CloudStep):
     """Drop points whose mean distance to their k nearest neighbours is unusually large.
 
     For real sensors (flying pixels at depth edges); simulated depth has none. Same rule as

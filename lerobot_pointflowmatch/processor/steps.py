@@ -8,6 +8,7 @@ from typing import Any
 import torch
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, PolicyActionProcessorStep, ProcessorStepRegistry
+from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry.pointcloud import finite_points
@@ -17,9 +18,18 @@ from lerobot_pointflowmatch.processor.checks import check_pointcloud
 OBS_POINTCLOUD = "observation.pointcloud"  # the policy's default cloud key (datasets store it there)
 
 
+class PassFeatures:
+    """For steps that change values, not which features there are or their shapes."""
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
 @ProcessorStepRegistry.register(name="pointflowmatch_pointcloud_input")
 @dataclass
-class PointCloudInputStep(ObservationProcessorStep):
+class PointCloudInputStep(PassFeatures, ObservationProcessorStep):
     """Bring the point cloud to the policy's key and layout, and reject bad clouds early.
 
     A single unbatched cloud (N, C) gets a batch dimension (LeRobot's batching step only
@@ -83,15 +93,10 @@ class PointCloudInputStep(ObservationProcessorStep):
             "allow_missing_points": self.allow_missing_points,
         }
 
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
 
 @ProcessorStepRegistry.register(name="pointflowmatch_state_input")
 @dataclass
-class StateInputStep(ObservationProcessorStep):
+class StateInputStep(PassFeatures, ObservationProcessorStep):
     """Bring the robot state to a float32 tensor of the policy's width, before anything else.
 
     Accepts numpy arrays and tensors of any float dtype (float64 from numpy, float16), with or
@@ -104,7 +109,7 @@ class StateInputStep(ObservationProcessorStep):
         state_dim: S, the width the policy was trained on.
     """
 
-    key: str = "observation.state"
+    key: str = OBS_STATE
     state_dim: int = 10
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
@@ -127,15 +132,10 @@ class StateInputStep(ObservationProcessorStep):
     def get_config(self) -> dict[str, Any]:
         return {"key": self.key, "state_dim": self.state_dim}
 
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
 
 @ProcessorStepRegistry.register(name="pointflowmatch_end_effector_action")
 @dataclass
-class EndEffectorActionStep(PolicyActionProcessorStep):
+class EndEffectorActionStep(PassFeatures, PolicyActionProcessorStep):
     """Make unnormalized 10-D actions valid end-effector targets.
 
     Rot6d is Gram-Schmidt orthonormalized (the network regresses it in Euclidean space)
@@ -159,8 +159,3 @@ class EndEffectorActionStep(PolicyActionProcessorStep):
 
     def get_config(self) -> dict[str, Any]:
         return {"gripper_range": list(self.gripper_range)}
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features

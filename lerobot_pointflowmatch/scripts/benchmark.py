@@ -33,7 +33,6 @@ from lerobot_pointflowmatch.benchmarking.report import write_report
 from lerobot_pointflowmatch.benchmarking.runner import (
     FINGERPRINT,
     Benchmark,
-    available_objectives,
     budget_changes,
     check_trainings_from,
     invocation,
@@ -131,20 +130,7 @@ def main(argv: list[str] | None = None) -> None:
             )
     run_dir.mkdir(parents=True, exist_ok=True)
     manifest.write_text(json.dumps(settings, indent=1))
-    objectives = available_objectives()
-    skipped = []
-    methods = []
-    for name in settings["methods"]:
-        method = METHODS[name]
-        if method.objective and method.objective not in objectives:
-            message = (
-                f"{name}: --policy.objective.type={method.objective} is not available in this installation "
-                f"(objectives: {sorted(objectives)}); skipped"
-            )
-            step(f"SKIP {message}")
-            skipped.append(message)
-        else:
-            methods.append(method)
+    methods = [METHODS[name] for name in settings["methods"]]  # every objective's is registered
     start = time.perf_counter()
     bench = Benchmark(settings, run_dir, report_only=args.report_only)
     step(
@@ -172,7 +158,6 @@ def main(argv: list[str] | None = None) -> None:
         cli_minutes=sum(float(p.read_text()) for p in run_dir.rglob("*.seconds")) / 60,
         commands=bench.commands,
         failures=bench.failures,
-        skipped=skipped,
         missing=bench.missing,
         note=args.note,
     )
