@@ -19,14 +19,17 @@ from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
 from lerobot_pointflowmatch import make_pointflowmatch_pre_post_processors as make_processors
 from lerobot_pointflowmatch.cli import console_script
 from lerobot_pointflowmatch.data.synthetic import synthetic_episode
+from lerobot_pointflowmatch.geometry.layout import EE_SPEC
 
 N_POINTS = 128
 
 
 def tiny_config(n_points: int = N_POINTS, **overrides) -> PointFlowMatchConfig:
-    """A config small enough to train in seconds, with features set."""
+    """A config small enough to train in seconds, with features set: the synthetic task's 10-D
+    end effector, declared as the dataset would (``pfm-synthetic`` names its action dims)."""
     defaults = dict(
         device="cpu",
+        action_layout=EE_SPEC,
         horizon=8,
         down_dims=(32, 64, 128),
         pointnet_point_dims=(32, 64, 128),

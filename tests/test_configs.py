@@ -7,9 +7,11 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from lerobot_pointflowmatch import PointFlowMatchConfig
 from lerobot_pointflowmatch.flows import objective_configs
+from lerobot_pointflowmatch.geometry.layout import EE_NAMES, ActionLayout
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -43,7 +45,10 @@ def test_paper_preset_has_the_papers_numbers():
     assert config.num_inference_steps == 50 and config.optimizer_lr == pytest.approx(3e-5)
     assert config.frame_stride == 3 and run["batch_size"] == 128
     assert config.objective.type == "cfm" and config.objective.prediction_type == "velocity"  # the paper's
-    assert config.loss_weight_xyz == 10 and config.loss_weight_rot6d == 10 and config.loss_weight_gripper == 1
+    # The layout comes from the dataset's action names; its default weights are the paper's 10 : 10 : 1.
+    assert config.action_layout == ""
+    weights = ActionLayout.from_names(EE_NAMES).weights()
+    torch.testing.assert_close(weights / weights[0], torch.tensor([1.0] * 9 + [0.1]))
 
 
 @pytest.mark.parametrize("name", ["cpu", "paper"])

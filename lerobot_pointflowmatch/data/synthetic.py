@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_pointflowmatch.geometry.rotations import EE_DIM, EE_NAMES
+from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_NAMES
 
 TASK = "reach the cube and close the gripper above it"
 FPS = 10

@@ -17,7 +17,7 @@ from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
 from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
-from lerobot_pointflowmatch.geometry.rotations import EE_NAMES
+from lerobot_pointflowmatch.geometry.layout import EE_NAMES
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 

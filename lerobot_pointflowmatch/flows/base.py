@@ -12,41 +12,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple, Protocol
+from typing import Any, Protocol
 
 import draccus
 import torch
 from torch import Tensor
 
-from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, XYZ
-
-
-class OutputLayout(NamedTuple):
-    """Where the xyz, rotation and gripper parts sit in a network output (and in the loss).
-
-    Attributes:
-        xyz, rotation, gripper: slices of the last dimension.
-        rotation_name: name of the rotation part in logs ("rot6d", "rotvec").
-    """
-
-    xyz: slice
-    rotation: slice
-    gripper: slice
-    rotation_name: str = "rot6d"
-
-    @property
-    def dim(self) -> int:
-        """Channels of the network output."""
-        return max(s.stop for s in (self.xyz, self.rotation, self.gripper))
-
-
-# The 10-D end-effector layout: objectives whose network outputs one value per action dim.
-EE_LAYOUT = OutputLayout(XYZ, ROT6D, GRIPPER)
+from lerobot_pointflowmatch.geometry.layout import ActionLayout
 
 
 class VelocityNet(Protocol):
     """The network an objective trains: ``(x (B, H, D), time (B,), cond (B, C)) -> (B, H, O)``,
-    with ``O = layout.dim`` of the objective (usually D).
+    with ``O = output_layout.dim`` of the objective (usually D).
 
     ``time`` is whatever the objective feeds it (a scaled continuous time for flow
     matching, an integer timestep for diffusion).
@@ -82,19 +59,28 @@ class ObjectiveConfig(draccus.ChoiceRegistry, ABC):
         """The most sampling steps k this objective can take (None: any)."""
         return None
 
+    def layout_problems(self, layout: ActionLayout) -> list[str]:
+        """What keeps this objective from flowing actions of ``layout`` (each a sentence)."""
+        return []
+
+    def raw_action_dims(self, layout: ActionLayout) -> tuple[slice, ...]:
+        """Action dimensions this objective needs in their own units (real rotations, say); the
+        processor factory leaves them un-normalized."""
+        return ()
+
     @property
     @abstractmethod
     def objective_class(self) -> type[FlowObjective]:
         """The objective these settings are for."""
 
-    def build(self) -> FlowObjective:
-        """The objective these settings describe."""
-        return self.objective_class(self)
+    def build(self, layout: ActionLayout) -> FlowObjective:
+        """The objective these settings describe, for actions of ``layout``."""
+        return self.objective_class(self, layout)
 
 
-def check_config(config: ObjectiveConfig) -> None:
-    """Raise a ValueError listing ``config.problems()``, if any."""
-    problems = config.problems()
+def check_config(config: ObjectiveConfig, layout: ActionLayout | None = None) -> None:
+    """Raise a ValueError listing ``config.problems()`` (and its problems with ``layout``), if any."""
+    problems = config.problems() + (config.layout_problems(layout) if layout is not None else [])
     if problems:
         raise ValueError(f"Invalid objective '{config.type}':\n  - " + "\n  - ".join(problems))
 
@@ -109,15 +95,23 @@ def unknown_choice(field: str, value: Any, allowed: tuple[str, ...]) -> list[str
 class FlowObjective(ABC):
     """A generative objective over action sequences of shape (B, H, D).
 
+    Args:
+        config: its settings.
+        layout: the blocks of the D action dimensions.
+
     Attributes:
-        layout: the parts of the network output (its width is ``layout.dim``) and of the
-            unreduced loss, which the model weights per part.
-        raw_action_dims: action dimensions the objective needs in their own units (real
-            rotations, say); the processor factory leaves them un-normalized.
+        action_layout: ``layout``.
+        output_layout: the blocks of the network output (its width is ``output_layout.dim``)
+            and of the unreduced loss, which the model weights per block. The action layout
+            itself unless the objective outputs something else (cfm_so3: an angular velocity
+            for each rot6d block).
     """
 
-    layout: ClassVar[OutputLayout] = EE_LAYOUT
-    raw_action_dims: ClassVar[tuple[slice, ...]] = ()
+    def __init__(self, config: ObjectiveConfig, layout: ActionLayout):
+        check_config(config, layout)
+        self.config = config
+        self.action_layout = layout
+        self.output_layout = layout
 
     @abstractmethod
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
@@ -128,7 +122,7 @@ class FlowObjective(ABC):
             actions: (B, H, D) clean (normalized) action sequences.
             cond: (B, C) condition.
         Returns:
-            (B, H, layout.dim) unreduced loss; the caller weights its parts and reduces it.
+            (B, H, output_layout.dim) unreduced loss; the caller weights its blocks and reduces it.
         """
 
     @abstractmethod

@@ -26,12 +26,12 @@ from lerobot_pointflowmatch.flows.base import (
     FlowObjective,
     ObjectiveConfig,
     VelocityNet,
-    check_config,
     unknown_choice,
 )
 from lerobot_pointflowmatch.flows.paths import StraightPath
 from lerobot_pointflowmatch.flows.schedules import SCHEDULES, integration_times
 from lerobot_pointflowmatch.flows.solvers import euler
+from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ActionLayout
 
 PREDICTIONS = ("velocity", "sample")
 
@@ -85,9 +85,8 @@ class EuclideanCFM(FlowObjective):
 
     path = StraightPath()
 
-    def __init__(self, config: CFMConfig | None = None):
-        self.config = config if config is not None else CFMConfig()
-        check_config(self.config)
+    def __init__(self, config: CFMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
+        super().__init__(config if config is not None else CFMConfig(), layout)
 
     def times(self, num_steps: int) -> Tensor:
         """(k + 1,) the inference time grid."""

@@ -1,7 +1,8 @@
 """Conditional flow matching with the orientation on SO(3) (the paper's "SO(3) formulation").
 
-xyz and gripper follow the Euclidean straight-line CFM of :mod:`flows.cfm`. The orientation
-flows along geodesics of SO(3) (:class:`.paths.SO3GeodesicPath`):
+Every block of the action layout that is not a rotation (xyz, gripper, joints) follows the
+Euclidean straight-line CFM of :mod:`flows.cfm`. Each ``rot6d`` block (two for a bimanual
+rig) flows along geodesics of SO(3) (:class:`.paths.SO3GeodesicPath`):
 
 - start ``R0 ~ IGSO(3)(eps)``, a true isotropic Gaussian on SO(3) centred at the identity
   (see :class:`geometry.so3.IGSO3`);
@@ -10,13 +11,14 @@ flows along geodesics of SO(3) (:class:`.paths.SO3GeodesicPath`):
 - target: the body-frame angular velocity ``R_t^T dR_t/dt = w``, constant along the path;
 - inference: Euler steps ``R <- R Exp(v dt)``, starting from a fresh ``R0``.
 
-The network reads the 10-D layout (xyz, rot6d of ``R_t``, gripper) and outputs 7 values
-per step: xyz (3), angular velocity (3), gripper (1). ``prediction_type`` applies to the xyz and
-gripper outputs only ("velocity" or the clean "sample", as in :mod:`flows.cfm`); the
-rotation output is always the body angular velocity.
+The network reads the action layout (rot6d of each ``R_t`` in its block) and outputs the same
+blocks with an angular velocity (3) in place of each rot6d (6): 7 values per step for the 10-D
+end effector. ``prediction_type`` applies to the Euclidean outputs only ("velocity" or the
+clean "sample", as in :mod:`flows.cfm`); the rotation outputs are always body angular
+velocities. A layout without a rot6d block is refused.
 
-The rot6d action dimensions must reach this objective as real rotations: the objective
-declares them in ``raw_action_dims`` and the processor factory leaves them un-normalized.
+The rot6d action dimensions must reach this objective as real rotations: the config declares
+them in ``raw_action_dims`` and the processor factory leaves them un-normalized.
 """
 
 from __future__ import annotations
@@ -26,14 +28,12 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from lerobot_pointflowmatch.flows.base import ObjectiveConfig, OutputLayout, VelocityNet
+from lerobot_pointflowmatch.flows.base import ObjectiveConfig, VelocityNet
 from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM, regression_target, velocity_from_output
 from lerobot_pointflowmatch.flows.paths import SO3GeodesicPath
 from lerobot_pointflowmatch.flows.solvers import euler
+from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ROT6D, ROTVEC, ActionLayout
 from lerobot_pointflowmatch.geometry.rotations import (
-    GRIPPER,
-    ROT6D,
-    XYZ,
     matrix_to_rot6d,
     orthonormalize_rot6d,
     rot6d_to_matrix,
@@ -46,9 +46,9 @@ ROTATION_TOLERANCE = 1e-3
 @ObjectiveConfig.register_subclass("cfm_so3")
 @dataclass
 class SO3CFMConfig(CFMConfig):
-    """CFM with the orientation flowing along SO(3) geodesics from an IGSO(3) start; xyz and gripper as cfm.
+    """CFM with each rot6d block flowing along SO(3) geodesics from an IGSO(3) start; the rest as cfm.
 
-    The fields of :class:`CFMConfig` (``prediction_type`` for the xyz and gripper parts only), and:
+    The fields of :class:`CFMConfig` (``prediction_type`` for the Euclidean blocks only), and:
 
     Attributes:
         noise_scale: eps of the IGSO(3) start rotations. The default 2.0 is close to uniform
@@ -65,31 +65,71 @@ class SO3CFMConfig(CFMConfig):
             problems.append(f"objective.noise_scale={self.noise_scale} must be > 0 (the IGSO(3) scale eps).")
         return problems
 
+    def layout_problems(self, layout: ActionLayout) -> list[str]:
+        if layout.of_kind(ROT6D):
+            return []
+        return [
+            f"objective cfm_so3 flows the rot6d blocks of the action on SO(3), and the action layout "
+            f"'{layout}' has none: declare them (--policy.action_layout, e.g. 'xyz:3, rot6d, gripper') "
+            "or pick an objective for any layout (cfm, ddim)."
+        ]
+
+    def raw_action_dims(self, layout: ActionLayout) -> tuple[slice, ...]:
+        return layout.dims_of(ROT6D)
+
     @property
     def objective_class(self) -> type[SO3CFM]:
         return SO3CFM
 
 
 class SO3CFM(EuclideanCFM):
-    """xyz and gripper on straight paths, the orientation on SO(3) geodesics (module docstring)."""
+    """Euclidean blocks on straight paths, each rot6d block on SO(3) geodesics (module docstring)."""
 
-    layout = OutputLayout(xyz=slice(0, 3), rotation=slice(3, 6), gripper=slice(6, 7), rotation_name="rotvec")
-    raw_action_dims = (ROT6D,)
-
-    def __init__(self, config: SO3CFMConfig | None = None):
-        super().__init__(config if config is not None else SO3CFMConfig())
+    def __init__(self, config: SO3CFMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
+        super().__init__(config if config is not None else SO3CFMConfig(), layout)
         self.rotation_path = SO3GeodesicPath(self.config.noise_scale)
+        self.output_layout = ActionLayout.from_blocks(
+            [
+                (_rotvec_name(b.name), ROTVEC, 3, b.weight)
+                if b.kind == ROT6D
+                else (b.name, b.kind, b.width, b.weight)
+                for b in layout.blocks
+            ]
+        )
+        self._rot6d_dims = layout.dims_of(ROT6D)
+        self._euclidean_index = _index_except(layout, ROT6D)
+        self._rotvec_dims = self.output_layout.dims_of(ROTVEC)
+        self._output_euclidean_index = _index_except(self.output_layout, ROTVEC)
 
     # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _euclidean(x: Tensor) -> Tensor:
-        """(B, H, 10) -> (B, H, 4): xyz then gripper."""
-        return torch.cat([x[..., XYZ], x[..., GRIPPER]], dim=-1)
+    def euclidean_part(self, x: Tensor) -> Tensor:
+        """(B, H, D) actions -> (B, H, E) their non-rotation dims, in order (xyz then gripper
+        for the end effector)."""
+        return x.index_select(-1, self._euclidean_index.to(x.device))
 
-    @staticmethod
-    def _net_input(euclidean: Tensor, rotation: Tensor) -> Tensor:
-        """(B, H, 4) xyz + gripper and (B, H, 3, 3) rotations -> (B, H, 10) end-effector layout."""
-        return torch.cat([euclidean[..., :3], matrix_to_rot6d(rotation), euclidean[..., 3:]], dim=-1)
+    def rotation_part(self, x: Tensor) -> Tensor:
+        """(B, H, D) actions -> (B, H, n, 3, 3) the rotation of each of the n rot6d blocks."""
+        return torch.stack([rot6d_to_matrix(x[..., dims]) for dims in self._rot6d_dims], dim=-3)
+
+    def _assemble(
+        self, layout: ActionLayout, euclidean: Tensor, rotations: list[Tensor], kind: str
+    ) -> Tensor:
+        """Interleave Euclidean values (B, H, E) and one (B, H, w) tensor per ``kind`` block
+        back into ``layout``'s order."""
+        pieces, e, r = [], 0, 0
+        for block in layout.blocks:
+            if block.kind == kind:
+                pieces.append(rotations[r])
+                r += 1
+            else:
+                pieces.append(euclidean[..., e : e + block.width])
+                e += block.width
+        return torch.cat(pieces, dim=-1)
+
+    def _net_input(self, euclidean: Tensor, rotation: Tensor) -> Tensor:
+        """(B, H, E) and (B, H, n, 3, 3) -> (B, H, D) in the action layout."""
+        rot6d = [matrix_to_rot6d(rotation[..., i, :, :]) for i in range(rotation.shape[-3])]
+        return self._assemble(self.action_layout, euclidean, rot6d, ROT6D)
 
     def velocity(
         self, net: VelocityNet, euclidean: Tensor, rotation: Tensor, t: Tensor, cond: Tensor
@@ -97,35 +137,35 @@ class SO3CFM(EuclideanCFM):
         """Velocities at a point of the flow.
 
         Args:
-            euclidean: (B, H, 4) xyz + gripper; rotation: (B, H, 3, 3); t: (B,) in [0, 1).
+            euclidean: (B, H, E); rotation: (B, H, n, 3, 3); t: (B,) in [0, 1).
         Returns:
-            (B, H, 4) Euclidean velocity and (B, H, 3) body angular velocity.
+            (B, H, E) Euclidean velocity and (B, H, n, 3) body angular velocities.
         """
         out = net(self._net_input(euclidean, rotation), t * self.config.time_scale, cond)
-        lay = self.layout
-        v = torch.cat([out[..., lay.xyz], out[..., lay.gripper]], dim=-1)
-        return velocity_from_output(self.config.prediction_type, v, euclidean, t), out[..., lay.rotation]
+        v = out.index_select(-1, self._output_euclidean_index.to(out.device))
+        omega = torch.stack([out[..., dims] for dims in self._rotvec_dims], dim=-2)
+        return velocity_from_output(self.config.prediction_type, v, euclidean, t), omega
 
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
         batch, horizon, _ = actions.shape
-        rot6d = actions[..., ROT6D]
-        norms = rot6d.unflatten(-1, (2, 3)).norm(dim=-1)
-        if not bool(((norms - 1).abs() < ROTATION_TOLERANCE).all()):
-            raise ValueError(
-                "cfm_so3 needs the rot6d action dimensions as real rotations (unit columns), got column "
-                f"norms in [{norms.min().item():.3g}, {norms.max().item():.3g}]. Were the actions "
-                "normalized without leaving SO3CFM.raw_action_dims alone "
-                "(make_pointflowmatch_pre_post_processors does)?"
-            )
-        e1, r1 = self._euclidean(actions), rot6d_to_matrix(rot6d)
+        for dims in self._rot6d_dims:
+            norms = actions[..., dims].unflatten(-1, (2, 3)).norm(dim=-1)
+            if not bool(((norms - 1).abs() < ROTATION_TOLERANCE).all()):
+                raise ValueError(
+                    "cfm_so3 needs the rot6d action dimensions as real rotations (unit columns), got column "
+                    f"norms in [{norms.min().item():.3g}, {norms.max().item():.3g}] at dims "
+                    f"{dims.start}:{dims.stop}. Were the actions normalized without leaving the objective's "
+                    "raw_action_dims alone (make_pointflowmatch_pre_post_processors does)?"
+                )
+        e1, r1 = self.euclidean_part(actions), self.rotation_part(actions)
         e0 = torch.randn_like(e1)
-        r0 = self.rotation_path.source((batch, horizon), actions)
+        r0 = self.rotation_path.source((batch, horizon, len(self._rot6d_dims)), actions)
         t = torch.rand(batch, device=actions.device, dtype=actions.dtype)
         e_t, e_velocity = self.path.interpolate(e0, e1, t)
         r_t, w = self.rotation_path.interpolate(r0, r1, t)
         out = net(self._net_input(e_t, r_t), t * self.config.time_scale, cond)
         e_target = regression_target(self.config.prediction_type, e1, e_velocity)
-        target = torch.cat([e_target[..., :3], w, e_target[..., 3:]], dim=-1)  # the layout's order
+        target = self._assemble(self.output_layout, e_target, list(w.unbind(-2)), ROTVEC)
         return (out - target) ** 2
 
     @torch.no_grad()
@@ -138,11 +178,14 @@ class SO3CFM(EuclideanCFM):
         generator: torch.Generator | None = None,
     ) -> Tensor:
         batch, (horizon, dim) = cond.shape[0], shape
-        if dim != 10:
-            raise ValueError(f"cfm_so3 samples the 10-D end-effector layout, got shape {shape}.")
+        if dim != self.action_layout.dim:
+            raise ValueError(
+                f"cfm_so3 samples actions of layout '{self.action_layout}' ({self.action_layout.dim} dims), "
+                f"got shape {shape}."
+            )
         start = (
-            self.path.source((batch, horizon, 4), cond, generator),
-            self.rotation_path.source((batch, horizon), cond, generator),
+            self.path.source((batch, horizon, len(self._euclidean_index)), cond, generator),
+            self.rotation_path.source((batch, horizon, len(self._rot6d_dims)), cond, generator),
         )
 
         def velocity(state: tuple[Tensor, Tensor], t: float) -> tuple[Tensor, Tensor]:
@@ -158,5 +201,18 @@ class SO3CFM(EuclideanCFM):
         e, r = euler(start, velocity, advance, self.times(num_steps))
         out = self._net_input(e, r)
         # Remove the float drift of the product of k rotations (~1e-7 per step).
-        out[..., ROT6D] = orthonormalize_rot6d(out[..., ROT6D])
+        for dims in self._rot6d_dims:
+            out[..., dims] = orthonormalize_rot6d(out[..., dims])
         return out
+
+
+def _rotvec_name(name: str) -> str:
+    """The network output's name for a rot6d block's angular velocity ("rot6d" -> "rotvec")."""
+    return name.replace(ROT6D, ROTVEC) if ROT6D in name else f"{name}_{ROTVEC}"
+
+
+def _index_except(layout: ActionLayout, kind: str) -> Tensor:
+    """(E,) the dims of ``layout`` outside its ``kind`` blocks, in order."""
+    return torch.tensor(
+        [i for b in layout.blocks if b.kind != kind for i in range(b.start, b.start + b.width)]
+    )

@@ -28,9 +28,9 @@ from lerobot_pointflowmatch.flows.base import (
     FlowObjective,
     ObjectiveConfig,
     VelocityNet,
-    check_config,
     unknown_choice,
 )
+from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ActionLayout
 
 DDIM_PREDICTIONS = ("epsilon", "sample", "v_prediction")
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
@@ -82,9 +82,8 @@ class DDIMConfig(ObjectiveConfig):
 class DDIM(FlowObjective):
     """DDPM training and DDIM sampling with diffusers' scheduler (:class:`DDIMConfig`)."""
 
-    def __init__(self, config: DDIMConfig | None = None):
-        self.config = config if config is not None else DDIMConfig()
-        check_config(self.config)
+    def __init__(self, config: DDIMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
+        super().__init__(config if config is not None else DDIMConfig(), layout)
         self.train_steps = self.config.train_steps
         self.scheduler = DDIMScheduler(
             num_train_timesteps=self.config.train_steps,

@@ -1,4 +1,4 @@
-"""Rotation representations used by the 10-D end-effector layout.
+"""Rotation representations of the action layouts' rot6d blocks (:mod:`.layout`).
 
 All functions are batched over any leading dimensions. The 6-D representation
 ("rot6d") is the first two columns of the rotation matrix, column-major:
@@ -9,15 +9,6 @@ from __future__ import annotations
 
 import roma
 from torch import Tensor
-
-# Layout of the 10-D end-effector state/action: xyz (3), rot6d (6), gripper open (1).
-XYZ = slice(0, 3)
-ROT6D = slice(3, 9)
-GRIPPER = slice(9, 10)
-EE_DIM = 10
-# Component names (a dataset's feature names, LeRobot 0.7's state and action names): rot6d's
-# entries are the matrix's, row then column, first column first.
-EE_NAMES = ("x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper_open")
 
 
 def rot6d_to_matrix(rot6d: Tensor) -> Tensor:

@@ -12,7 +12,7 @@ from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_pointflowmatch.flows import CFMConfig, ObjectiveConfig, objective_configs
-from lerobot_pointflowmatch.geometry.rotations import EE_DIM
+from lerobot_pointflowmatch.geometry.layout import ActionLayout, LayoutError, action_names
 from lerobot_pointflowmatch.models.pointnet import NORMS
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
@@ -23,15 +23,23 @@ from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 class PointFlowMatchConfig(PreTrainedConfig):
     """PointFlowMatch (Chisari et al., CoRL 2024): a PointNet encodes the last ``n_obs_steps``
     point clouds, and a conditional 1D U-Net trained by conditional flow matching generates
-    ``horizon`` future 10-D end-effector targets (xyz, rot6d, gripper open).
+    ``horizon`` future actions of any robot, described by an action layout (``action_layout``).
 
     The defaults are the CPU preset (``configs/cpu.json``): small enough to train a useful
     policy on 2 cores in minutes. ``configs/paper.json`` holds the paper's sizes.
 
-    Inputs: ``observation.state`` (S,) (the 10-D end-effector state) and
-    ``pointcloud_key`` (N, 3), or (N, 6) with colour when ``use_color``. Output: ``action`` (10,).
+    Inputs: ``observation.state`` (S,) (any robot state: joints, an end-effector pose) and
+    ``pointcloud_key`` (N, 3), or (N, 6) with colour when ``use_color``. Output: ``action`` (A,).
 
     Observation and action structure:
+        action_layout: what each action dimension is: comma-separated blocks ``NAME:WIDTH``
+            (Euclidean: joints, positions, deltas), ``[NAME:]rot6d`` (a rotation, 6 wide,
+            orthonormalized after sampling, on SO(3) for cfm_so3) and ``[NAME:]gripper`` (1
+            wide, clipped to its range), each with an optional ``*WEIGHT`` in the loss
+            (default 1 per dimension, 0.1 for a gripper). Empty (default): the dataset declares
+            it through its action names (``pfm-record``'s: "xyz:3, rot6d, gripper"), else every
+            dimension is Euclidean ("action:A"). Resolved when the policy is built and saved
+            with it. See :mod:`lerobot_pointflowmatch.geometry.layout`.
         n_obs_steps: frames of (state, cloud) history given to the policy (paper: 2).
         horizon: future actions predicted per inference (paper: 32). Must be divisible by
             ``2 ** (len(down_dims) - 1)`` because the U-Net halves the sequence per level.
@@ -80,12 +88,10 @@ class PointFlowMatchConfig(PreTrainedConfig):
             step) or "ddim" (the paper's diffusion baseline, see ``flows/ddim.py``).
         num_inference_steps: k Euler steps (DDIM steps for "ddim", at most its
             ``train_steps``) at inference; change it at eval time freely.
-        loss_weight_xyz, loss_weight_rot6d, loss_weight_gripper: per-component weights of the
-            squared error (paper: 10, 10, 1); ``loss_weight_rot6d`` weights the rotation part,
-            which is the so(3) angular velocity for "cfm_so3".
         mask_loss_for_padding: ignore action steps past the episode end. Off by default:
             LeRobot pads by repeating the last frame, which teaches the policy to stop.
-        gripper_range: the gripper action is clipped to this range after unnormalization.
+        gripper_range: after unnormalization every gripper block is clipped to this range;
+            None (default): to the range the demos span (the action statistics' min and max).
 
     EMA and optimization:
         use_ema: keep an exponential moving average of the weights; it acts at inference and
@@ -121,13 +127,12 @@ class PointFlowMatchConfig(PreTrainedConfig):
     n_groups: int = 8
     time_embed_dim: int = 64
 
+    action_layout: str = ""
+
     objective: ObjectiveConfig = field(default_factory=CFMConfig)  # or, in Python, a registered name
     num_inference_steps: int = 10
-    loss_weight_xyz: float = 10.0
-    loss_weight_rot6d: float = 10.0
-    loss_weight_gripper: float = 1.0
     mask_loss_for_padding: bool = False
-    gripper_range: tuple[float, float] = (0.0, 1.0)
+    gripper_range: tuple[float, float] | None = None
 
     use_ema: bool = True
     ema_half_life_steps: float = 200.0
@@ -167,6 +172,11 @@ class PointFlowMatchConfig(PreTrainedConfig):
             )
         else:
             problems.extend(self.objective.problems())
+            if self.action_layout:
+                try:
+                    problems.extend(self.objective.layout_problems(ActionLayout.parse(self.action_layout)))
+                except LayoutError as error:
+                    problems.append(f"action_layout={self.action_layout!r}: {error}")
             most = self.objective.max_inference_steps
             if most is not None and self.num_inference_steps > most:
                 problems.append(
@@ -182,13 +192,37 @@ class PointFlowMatchConfig(PreTrainedConfig):
             problems.append(f"down_dims {bad_widths} are not divisible by n_groups={self.n_groups}.")
         if self.time_embed_dim % 2:
             problems.append(f"time_embed_dim={self.time_embed_dim} must be even.")
-        if not self.gripper_range[0] < self.gripper_range[1]:
+        if self.gripper_range is not None and not self.gripper_range[0] < self.gripper_range[1]:
             problems.append(f"gripper_range={tuple(self.gripper_range)} must be (low, high) with low < high.")
         if self.ema_half_life_steps <= 0:
             problems.append(f"ema_half_life_steps={self.ema_half_life_steps} must be > 0.")
         problems.extend(self.cloud.problems())
         if problems:
             raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))
+
+    @property
+    def layout(self) -> ActionLayout:
+        """The action layout (:attr:`action_layout`, resolved by :meth:`validate_features`)."""
+        if not self.action_layout:
+            raise ValueError(
+                "action_layout is not resolved yet: call validate_features() with the action feature set."
+            )
+        return ActionLayout.parse(self.action_layout)
+
+    def declare_layout_from_features(self, features: dict[str, dict]) -> None:
+        """Take the action layout a dataset declares through its action names (LeRobot's
+        ``meta.features``), unless ``action_layout`` is already set."""
+        if self.action_layout or ACTION not in features:
+            return
+        names = action_names(features[ACTION])
+        if names is None:
+            return
+        layout = ActionLayout.from_names(names)
+        if layout.of_kind("rot6d") or layout.of_kind("gripper"):
+            logging.info(
+                "PointFlowMatch reads the action layout '%s' from the dataset's action names.", layout
+            )
+            self.action_layout = layout.spec()
 
     @property
     def point_dim(self) -> int:
@@ -261,11 +295,12 @@ class PointFlowMatchConfig(PreTrainedConfig):
                 f"({'xyz + rgb, use_color=True' if self.use_color else 'xyz, use_color=False'})."
             )
         action = (self.output_features or {}).get(ACTION)
-        if action is None or tuple(action.shape) != (EE_DIM,):
+        if action is None or len(action.shape) != 1:
             raise ValueError(
-                f"PointFlowMatch predicts a 10-D end-effector '{ACTION}' (xyz, rot6d, gripper); got "
+                f"PointFlowMatch predicts an '{ACTION}' of shape (A,) among the outputs; got "
                 f"{None if action is None else tuple(action.shape)}."
             )
+        self._resolve_layout(action.shape[0])
         if self.cloud.num_points is not None and cloud.shape[0] != self.cloud.num_points:
             # The pre-processor samples every cloud to cloud.num_points: that is the policy's input.
             sampled = PolicyFeature(cloud.type, (self.cloud.num_points, cloud.shape[1]))
@@ -277,3 +312,19 @@ class PointFlowMatchConfig(PreTrainedConfig):
             self.input_features = {k: v for k, v in inputs.items() if k not in unused}
         if cloud.type not in (FeatureType.STATE, FeatureType.ENV):
             raise ValueError(f"'{self.pointcloud_key}' must be a numeric feature, got type {cloud.type}.")
+
+    def _resolve_layout(self, action_dim: int) -> None:
+        """Default the layout to all-Euclidean and check it against the action's width."""
+        if not self.action_layout:
+            self.action_layout = ActionLayout.euclidean(action_dim).spec()
+            return
+        layout = ActionLayout.parse(self.action_layout)
+        if layout.dim != action_dim:
+            widths = " + ".join(str(b.width) for b in layout.blocks)
+            raise ValueError(
+                f"action_layout '{layout}' covers {layout.dim} dims ({widths}) but '{ACTION}' has "
+                f"{action_dim}; declare one block per action dimension."
+            )
+        problems = self.objective.layout_problems(layout)
+        if problems:
+            raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))

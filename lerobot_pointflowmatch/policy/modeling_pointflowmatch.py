@@ -19,7 +19,6 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
 from lerobot_pointflowmatch.flows import FlowObjective
-from lerobot_pointflowmatch.geometry.rotations import EE_DIM
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
@@ -27,8 +26,8 @@ from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 
 def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
-    """The training objective ``config.objective`` describes."""
-    return config.objective.build()
+    """The training objective ``config.objective`` describes, for ``config.layout``'s actions."""
+    return config.objective.build(config.layout)
 
 
 class PointFlowMatchModel(nn.Module):
@@ -50,23 +49,17 @@ class PointFlowMatchModel(nn.Module):
         state_dim = config.robot_state_feature.shape[0]
         self.cond_dim = config.n_obs_steps * (self.encoder.out_dim + state_dim)
         self.objective = make_objective(config)
-        layout = self.objective.layout
+        output = self.objective.output_layout
         self.velocity_net = ConditionalUnet1d(
-            action_dim=EE_DIM,
-            out_dim=layout.dim,  # 7 for cfm_so3 (angular velocity in place of rot6d)
+            action_dim=config.layout.dim,
+            out_dim=output.dim,  # cfm_so3: an angular velocity (3) in place of each rot6d (6)
             cond_dim=self.cond_dim,
             down_dims=config.down_dims,
             kernel_size=config.kernel_size,
             n_groups=config.n_groups,
             time_embed_dim=config.time_embed_dim,
         )
-        weights = torch.empty(layout.dim)
-        weights[layout.xyz], weights[layout.rotation], weights[layout.gripper] = (
-            config.loss_weight_xyz,
-            config.loss_weight_rot6d,
-            config.loss_weight_gripper,
-        )
-        self.register_buffer("loss_weights", weights, persistent=False)
+        self.register_buffer("loss_weights", output.weights(), persistent=False)
 
     def condition(self, state: Tensor, cloud: Tensor) -> Tensor:
         """Encode the observation history into the global condition.
@@ -84,22 +77,21 @@ class PointFlowMatchModel(nn.Module):
         """Weighted objective loss.
 
         Args:
-            state: (B, T, S); cloud: (B, T, N, C); actions: (B, H, 10).
+            state: (B, T, S); cloud: (B, T, N, C); actions: (B, H, A).
             pad: optional (B, H) bool, True where the action is padding (masked out).
         Returns:
-            The scalar loss and a dict of per-component losses for logging (the rotation's
-            key is ``loss_<objective.layout.rotation_name>``).
+            The scalar loss (the weighted mean over the output's dimensions) and a dict of
+            per-block losses for logging, ``loss_<block name>`` for each block of the
+            objective's ``output_layout`` (``loss_xyz``, ``loss_rot6d``, ``loss_gripper`` for
+            the end effector; ``loss_rotvec`` for its rotation under cfm_so3).
         """
         per_element = self.objective.loss(self.velocity_net, actions, self.condition(state, cloud))
         if pad is not None:
             per_element = per_element * (~pad)[..., None]
-        components = per_element.mean(dim=(0, 1))  # (layout.dim,)
+        components = per_element.mean(dim=(0, 1))  # (output_layout.dim,)
         loss = (components * self.loss_weights).sum() / self.loss_weights.sum()
-        layout = self.objective.layout
         info = {
-            "loss_xyz": components[layout.xyz].mean().item(),
-            f"loss_{layout.rotation_name}": components[layout.rotation].mean().item(),
-            "loss_gripper": components[layout.gripper].mean().item(),
+            f"loss_{b.name}": components[b.dims].mean().item() for b in self.objective.output_layout.blocks
         }
         return loss, info
 
@@ -113,18 +105,18 @@ class PointFlowMatchModel(nn.Module):
             state: (B, T, S); cloud: (B, T, N, C).
             num_steps: k network evaluations.
         Returns:
-            (B, horizon, 10) normalized actions.
+            (B, horizon, A) normalized actions.
         """
         cond = self.condition(state, cloud)
         return self.objective.sample(
-            self.velocity_net, cond, (self.config.horizon, EE_DIM), num_steps, generator
+            self.velocity_net, cond, (self.config.horizon, self.config.layout.dim), num_steps, generator
         )
 
 
 class PointFlowMatchPolicy(PreTrainedPolicy):
     """PointFlowMatch as a LeRobot policy.
 
-    ``forward`` trains on batches of (B, T, ...) observation histories and (B, H, 10)
+    ``forward`` trains on batches of (B, T, ...) observation histories and (B, H, A)
     action chunks; ``select_action`` takes one frame per call, keeps the last
     ``n_obs_steps`` frames, predicts ``horizon`` actions and executes the first
     ``n_action_steps`` of them before predicting again.
@@ -133,9 +125,13 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
     config_class = PointFlowMatchConfig
     name = "pointflowmatch"
 
-    def __init__(self, config: PointFlowMatchConfig, dataset_stats=None, **kwargs) -> None:
+    def __init__(self, config: PointFlowMatchConfig, dataset_stats=None, dataset_meta=None, **kwargs) -> None:
         # dataset_stats is accepted for LeRobot's factory; normalization lives in the processors.
+        # dataset_meta (LeRobot's make_policy passes it) declares the action layout through the
+        # action's names when the config does not.
         super().__init__(config)
+        if dataset_meta is not None:
+            config.declare_layout_from_features(dataset_meta.features)
         config.validate_features()
         self.config = config
         self.model = PointFlowMatchModel(config)
@@ -155,10 +151,10 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
         if ACTION not in batch:
             raise KeyError(f"Training batch has no '{ACTION}'; its keys are {sorted(batch)}.")
         actions = batch[ACTION]
-        expected = (state.shape[0], self.config.horizon, EE_DIM)
+        expected = (state.shape[0], self.config.horizon, self.config.layout.dim)
         if tuple(actions.shape) != expected:
             raise ValueError(
-                f"'{ACTION}' has shape {tuple(actions.shape)}, expected (B, horizon, 10) = {expected}. "
+                f"'{ACTION}' has shape {tuple(actions.shape)}, expected (B, horizon, A) = {expected}. "
                 "LeRobot builds the chunk from config.action_delta_indices: was the dataset made with "
                 "this config's delta_timestamps?"
             )
@@ -204,7 +200,7 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
             batch: ``observation.state`` (B, S) and the cloud (B, N, C), normalized.
             generator: optional RNG for the initial noise.
         Returns:
-            (B, horizon, 10) normalized actions.
+            (B, horizon, A) normalized actions.
         """
         self._observe(batch)
         history = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items()}
@@ -213,7 +209,7 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
-        """One frame in, one (B, 10) normalized action out (receding horizon)."""
+        """One frame in, one (B, A) normalized action out (receding horizon)."""
         if not self._action_queue:
             chunk = self.predict_action_chunk(batch, generator)
             self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
@@ -325,8 +321,8 @@ PointFlowMatch (Chisari et al., *Learning Robotic Manipulation Policies from Poi
 with Conditional Flow Matching*, CoRL 2024), from the `lerobot_policy_pointflowmatch` plugin
 (not built into LeRobot). A PointNet encodes the last {{ config.n_obs_steps }} point clouds and
 end-effector states; a conditional 1D U-Net trained by flow matching
-(`{{ config.objective.type }}`) generates {{ config.horizon }} future 10-D end-effector targets
-(xyz, rot6d, gripper) in {{ config.num_inference_steps }} integration steps
+(`{{ config.objective.type }}`) generates {{ config.horizon }} future actions of layout
+`{{ config.action_layout }}` in {{ config.num_inference_steps }} integration steps
 (`--policy.num_inference_steps` changes that at eval time).
 
 Trained with `lerobot-train --policy.type=pointflowmatch` on `{{ dataset }}`.

@@ -28,9 +28,10 @@ from lerobot.utils.constants import (
     POLICY_PREPROCESSOR_DEFAULT_NAME,
 )
 
+from lerobot_pointflowmatch.geometry.layout import GRIPPER
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
 from lerobot_pointflowmatch.processor.config import pointcloud_steps
-from lerobot_pointflowmatch.processor.steps import EndEffectorActionStep, StateInputStep
+from lerobot_pointflowmatch.processor.steps import ActionLayoutStep, StateInputStep
 
 
 def widen_small_ranges(
@@ -106,17 +107,18 @@ def make_pointflowmatch_pre_post_processors(
     device) -> normalize state, cloud and action (min-max with the dataset's statistics,
     small ranges widened).
 
-    Post-processing: unnormalize the action -> orthonormalize rot6d and clip the gripper ->
-    move to the CPU.
+    Post-processing: unnormalize the action -> make it valid for its layout (orthonormalize
+    each rot6d block, clip each gripper block to its range, refuse non-finite values) -> move
+    to the CPU.
     """
     features = {**config.input_features, **config.output_features}
+    layout = config.layout
     if dataset_stats is not None:
-        dataset_stats = widen_small_ranges(
-            {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()},
-            list(features),
-            config.min_normalization_range,
-        )
-        raw = config.objective.objective_class.raw_action_dims  # e.g. cfm_so3: real rotations
+        dataset_stats = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()}
+    grippers = gripper_ranges(config, dataset_stats)
+    if dataset_stats is not None:
+        dataset_stats = widen_small_ranges(dataset_stats, list(features), config.min_normalization_range)
+        raw = config.objective.raw_action_dims(layout)  # e.g. cfm_so3: real rotations
         dataset_stats = leave_unnormalized(dataset_stats, ACTION, raw)
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
@@ -132,7 +134,7 @@ def make_pointflowmatch_pre_post_processors(
         UnnormalizerProcessorStep(
             features=config.output_features, norm_map=config.normalization_mapping, stats=dataset_stats
         ),
-        EndEffectorActionStep(gripper_range=tuple(config.gripper_range)),
+        ActionLayoutStep(layout=layout.spec(), gripper_ranges=grippers),
         DeviceProcessorStep(device="cpu"),
     ]
     return (
@@ -146,6 +148,21 @@ def make_pointflowmatch_pre_post_processors(
             to_output=transition_to_policy_action,
         ),
     )
+
+
+def gripper_ranges(
+    config: PointFlowMatchConfig, stats: dict[str, dict[str, Any]] | None
+) -> list[tuple[float, float]]:
+    """The (low, high) each gripper block of ``config.layout`` is clipped to: ``config.gripper_range``
+    when set, else the range the demos span (the action statistics), else no clipping."""
+    blocks = config.layout.of_kind(GRIPPER)
+    if config.gripper_range is not None:
+        return [tuple(map(float, config.gripper_range))] * len(blocks)
+    entry = (stats or {}).get(ACTION, {})
+    if "min" not in entry or "max" not in entry:
+        return [(-float("inf"), float("inf"))] * len(blocks)
+    low, high = np.asarray(entry["min"], dtype=np.float64), np.asarray(entry["max"], dtype=np.float64)
+    return [(float(low[b.start]), float(high[b.start])) for b in blocks]
 
 
 def _to_numpy(value: Any) -> Any:

@@ -11,8 +11,9 @@ from lerobot.processor import ObservationProcessorStep, PolicyActionProcessorSte
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
+from lerobot_pointflowmatch.geometry.layout import GRIPPER, ROT6D, ActionLayout
 from lerobot_pointflowmatch.geometry.pointcloud import finite_points
-from lerobot_pointflowmatch.geometry.rotations import GRIPPER, ROT6D, orthonormalize_rot6d
+from lerobot_pointflowmatch.geometry.rotations import orthonormalize_rot6d
 from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 OBS_POINTCLOUD = "observation.pointcloud"  # the policy's default cloud key (datasets store it there)
@@ -109,8 +110,8 @@ class StateInputStep(PassFeatures, ObservationProcessorStep):
         state_dim: S, the width the policy was trained on.
     """
 
+    state_dim: int
     key: str = OBS_STATE
-    state_dim: int = 10
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         if self.key not in observation:
@@ -133,29 +134,51 @@ class StateInputStep(PassFeatures, ObservationProcessorStep):
         return {"key": self.key, "state_dim": self.state_dim}
 
 
-@ProcessorStepRegistry.register(name="pointflowmatch_end_effector_action")
+@ProcessorStepRegistry.register(name="pointflowmatch_action_layout")
 @dataclass
-class EndEffectorActionStep(PassFeatures, PolicyActionProcessorStep):
-    """Make unnormalized 10-D actions valid end-effector targets.
+class ActionLayoutStep(PassFeatures, PolicyActionProcessorStep):
+    """Make unnormalized actions valid for their layout (:mod:`~lerobot_pointflowmatch.geometry.layout`).
 
-    Rot6d is Gram-Schmidt orthonormalized (the network regresses it in Euclidean space)
-    and the gripper is clipped to ``gripper_range``. Works on (..., 10).
+    Each rot6d block is Gram-Schmidt orthonormalized (the network regresses it in Euclidean
+    space, or it drifts by float error on SO(3)) and each gripper block is clipped to its
+    range; Euclidean blocks pass as they are. Every action must be finite: a NaN or infinite
+    value is a ValueError, never a robot command. Works on (..., A).
+
+    Attributes:
+        layout: the action layout's spelling, e.g. "xyz:3, rot6d, gripper".
+        gripper_ranges: one (low, high) per gripper block, in order.
     """
 
-    gripper_range: tuple[float, float] = field(default=(0.0, 1.0))
+    layout: str
+    gripper_ranges: list[tuple[float, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._layout = ActionLayout.parse(self.layout)
+        grippers = self._layout.of_kind(GRIPPER)
+        if len(self.gripper_ranges) != len(grippers):
+            raise ValueError(
+                f"The layout '{self.layout}' has {len(grippers)} gripper block(s) but "
+                f"{len(self.gripper_ranges)} gripper range(s) were given."
+            )
+        self.gripper_ranges = [(float(lo), float(hi)) for lo, hi in self.gripper_ranges]
 
     def action(self, action: Tensor) -> Tensor:
-        if action.shape[-1] != 10:
-            raise ValueError(f"Expected 10-D end-effector actions, got shape {tuple(action.shape)}.")
+        if action.shape[-1] != self._layout.dim:
+            raise ValueError(
+                f"'action' has shape {tuple(action.shape)}; the layout '{self.layout}' has "
+                f"{self._layout.dim} dims."
+            )
         if not bool(torch.isfinite(action).all()):
             raise ValueError(
                 f"'action' has NaN or infinite values ({int((~torch.isfinite(action)).any(-1).sum())} of "
                 f"{action[..., 0].numel()} actions); no robot command is made from it."
             )
         out = action.clone()
-        out[..., ROT6D] = orthonormalize_rot6d(action[..., ROT6D])
-        out[..., GRIPPER] = action[..., GRIPPER].clamp(*self.gripper_range)
+        for dims in self._layout.dims_of(ROT6D):
+            out[..., dims] = orthonormalize_rot6d(action[..., dims])
+        for dims, (low, high) in zip(self._layout.dims_of(GRIPPER), self.gripper_ranges, strict=True):
+            out[..., dims] = action[..., dims].clamp(low, high)
         return out
 
     def get_config(self) -> dict[str, Any]:
-        return {"gripper_range": list(self.gripper_range)}
+        return {"layout": self.layout, "gripper_ranges": [list(r) for r in self.gripper_ranges]}

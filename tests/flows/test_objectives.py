@@ -62,7 +62,7 @@ def test_so3_ideal_velocity_lands_on_the_target_for_any_k(prediction):
 
     def ideal(x, time, cond):
         t = (time / objective.config.time_scale)[:, None, None]
-        e, e1 = SO3CFM._euclidean(x), SO3CFM._euclidean(target)
+        e, e1 = objective.euclidean_part(x), objective.euclidean_part(target)
         v = (e1 - e) / (1 - t) if prediction == "velocity" else e1.expand_as(e)
         omega = so3.relative_rotvec(rot6d_to_matrix(x[..., 3:9]), r1) / (1 - t)
         return torch.cat([v[..., :3], omega, v[..., 3:]], dim=-1)
@@ -79,12 +79,12 @@ def test_so3_loss_uses_the_geodesic_and_the_body_frame_target():
     r1 = rot6d_to_matrix(target[..., 3:9])
     r0 = fixed_rotations(2 * H, 2).reshape(2, H, 3, 3)
     objective = SO3CFM(SO3CFMConfig(prediction_type="velocity"))
-    objective.rotation_path.igso3.sample = lambda *args, **kwargs: r0  # a known start
+    objective.rotation_path.igso3.sample = lambda *args, **kwargs: r0[:, :, None]  # a known start (1 block)
     captured = {}
 
     def recorder(x, time, cond):
         captured["x"], captured["t"] = x, time / objective.config.time_scale
-        return torch.zeros(*x.shape[:2], objective.layout.dim)
+        return torch.zeros(*x.shape[:2], objective.output_layout.dim)
 
     torch.manual_seed(0)
     loss = objective.loss(recorder, target, torch.zeros(2, 1))
@@ -96,13 +96,14 @@ def test_so3_loss_uses_the_geodesic_and_the_body_frame_target():
     r_t = r0 @ so3.exp(t[:, None, None] * w)
     torch.testing.assert_close(captured["t"], t)
     torch.testing.assert_close(captured["x"][..., 3:9], matrix_to_rot6d(r_t), atol=1e-5, rtol=0)
-    e1 = SO3CFM._euclidean(target)
+    e1 = objective.euclidean_part(target)
     e_t = t[:, None, None] * e1 + (1 - t[:, None, None]) * e0
-    torch.testing.assert_close(SO3CFM._euclidean(captured["x"]), e_t)
-    lay = objective.layout
-    torch.testing.assert_close(loss[..., lay.rotation], w**2, atol=1e-5, rtol=0)
-    torch.testing.assert_close(loss[..., lay.xyz], (e1 - e0)[..., :3] ** 2)
-    torch.testing.assert_close(loss[..., lay.gripper], (e1 - e0)[..., 3:] ** 2)
+    torch.testing.assert_close(objective.euclidean_part(captured["x"]), e_t)
+    out = {b.name: b.dims for b in objective.output_layout.blocks}
+    assert list(out) == ["xyz", "rotvec", "gripper"]
+    torch.testing.assert_close(loss[..., out["rotvec"]], w**2, atol=1e-5, rtol=0)
+    torch.testing.assert_close(loss[..., out["xyz"]], (e1 - e0)[..., :3] ** 2)
+    torch.testing.assert_close(loss[..., out["gripper"]], (e1 - e0)[..., 3:] ** 2)
 
 
 def test_so3_refuses_normalized_rotations():
@@ -237,7 +238,7 @@ def test_make_objective_builds_each_from_the_config(objective, cls, out_dim):
     config = tiny_config(objective=SETTINGS[objective])
     built = make_objective(config)
     assert type(built) is cls and objective_configs()[objective] is type(SETTINGS[objective])
-    assert built.layout.dim == out_dim and config.objective.type == objective
+    assert built.output_layout.dim == out_dim and config.objective.type == objective
     if cls is SO3CFM:
         assert built.rotation_path.igso3.eps == 0.7 and built.config.time_scale == 5.0
     if cls is DDIM:
@@ -255,7 +256,7 @@ def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
     torch.manual_seed(0)
     config = tiny_config(objective=objective, num_inference_steps=k)
     built = make_objective(config)
-    net = ConditionalUnet1d(10, 6, (16, 32), out_dim=built.layout.dim, time_embed_dim=16)
+    net = ConditionalUnet1d(10, 6, (16, 32), out_dim=built.output_layout.dim, time_embed_dim=16)
     out = built.sample(
         net, torch.randn(5, 6), (8, 10), num_steps=k, generator=torch.Generator().manual_seed(1)
     )
@@ -279,7 +280,7 @@ def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
     )
     assert bool(torch.isfinite(loss)) and set(info) == {
         "loss_xyz",
-        f"loss_{built.layout.rotation_name}",
+        "loss_rotvec" if objective == "cfm_so3" else "loss_rot6d",
         "loss_gripper",
     }
 
@@ -308,9 +309,7 @@ def test_invalid_objective_fields_say_what_to_change(changes, message):
 
 
 def test_loss_weights_follow_the_objective_layout():
-    config = tiny_config(
-        objective="cfm_so3", loss_weight_xyz=2.0, loss_weight_rot6d=3.0, loss_weight_gripper=5.0
-    )
+    config = tiny_config(objective="cfm_so3", action_layout="xyz:3*2, rot6d*3, gripper*5")
     policy, _, _ = build(config, episode_samples(range(1), config))
     np.testing.assert_array_equal(policy.model.loss_weights.numpy(), [2, 2, 2, 3, 3, 3, 5])
     assert policy.model.velocity_net.final[-1].out_channels == 7

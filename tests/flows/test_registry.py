@@ -29,8 +29,7 @@ class RegressionConfig(ObjectiveConfig):
 
 
 class Regression(FlowObjective):
-    def __init__(self, config: RegressionConfig):
-        self.config = config
+    """Uses FlowObjective's constructor (config, layout)."""
 
     def loss(self, net, actions, cond):
         zeros = torch.zeros_like(actions)
