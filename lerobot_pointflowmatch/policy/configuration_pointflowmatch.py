@@ -317,7 +317,6 @@ class PointFlowMatchConfig(PreTrainedConfig):
         """Default the layout to all-Euclidean and check it against the action's width."""
         if not self.action_layout:
             self.action_layout = ActionLayout.euclidean(action_dim).spec()
-            return
         layout = ActionLayout.parse(self.action_layout)
         if layout.dim != action_dim:
             widths = " + ".join(str(b.width) for b in layout.blocks)
