@@ -17,7 +17,7 @@ from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
 from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
-from lerobot_pointflowmatch.geometry.layout import EE_NAMES
+from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_NAMES
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
 
@@ -60,8 +60,8 @@ class PandaPointCloudEnvConfig(EnvConfig):
         gym_id(self.task)  # raises on an unknown task, naming the known ones
         point_dim = 6 if self.use_color else 3
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(10,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(10,)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(EE_DIM,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(EE_DIM,)),
             # STATE, as LeRobot types the same cloud when it comes from a dataset.
             compat.ENV_CLOUD_KEY: PolicyFeature(type=FeatureType.STATE, shape=(self.num_points, point_dim)),
         }

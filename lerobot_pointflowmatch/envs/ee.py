@@ -1,6 +1,6 @@
-"""The 10-D end-effector layout shared by observations (``agent_pos``) and actions.
+"""The 10-D end effector of observations (``agent_pos``) and actions, in the simulator.
 
-Layout (world frame, metres), the same as :mod:`lerobot_pointflowmatch.geometry.rotations`:
+Layout (world frame, metres), :data:`~lerobot_pointflowmatch.geometry.layout.EE_LAYOUT`:
 
 - ``[0:3]``  TCP position xyz;
 - ``[3:9]``  rot6d: the first two COLUMNS of the TCP rotation matrix, column-major,
@@ -8,8 +8,11 @@ Layout (world frame, metres), the same as :mod:`lerobot_pointflowmatch.geometry.
   coordinates (the z axis, the approach direction, is their cross product);
 - ``[9]``    gripper open fraction in [0, 1]: 1 fully open (0.04 m per finger), 0 closed.
 
-These are plain numpy functions (no torch) so that the simulator does not depend on the
-policy code; they are batched over leading dimensions where noted.
+The layout's indices come from :mod:`lerobot_pointflowmatch.geometry.layout`, its one home.
+The rotation maps here are numpy twins of :mod:`lerobot_pointflowmatch.geometry.rotations`
+(float64, for MuJoCo); the recorded demos depend on them bit for bit, which roma's float64
+Gram-Schmidt does not reproduce (it differs by up to 8e-15). They are batched over leading
+dimensions where noted.
 """
 
 from __future__ import annotations
@@ -20,11 +23,7 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles
-
-EE_DIM = 10
-XYZ = slice(0, 3)
-ROT6D = slice(3, 9)
-GRIPPER = 9
+from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_GRIPPER, EE_ROT6D, EE_XYZ
 
 
 def matrix_to_rot6d(rot: np.ndarray) -> np.ndarray:
@@ -146,10 +145,10 @@ def decode_action(action: np.ndarray) -> EETarget:
         raise ValueError(f"action must have shape ({EE_DIM},), got {action.shape}")
     if not np.isfinite(action).all():
         raise ValueError(f"action contains NaN or inf: {action}")
-    frac = float(np.clip(action[GRIPPER], 0.0, 1.0))
+    frac = float(np.clip(action[EE_GRIPPER][0], 0.0, 1.0))
     return EETarget(
-        pos=action[XYZ].copy(),
-        rot=rot6d_to_matrix(action[ROT6D]),
+        pos=action[EE_XYZ].copy(),
+        rot=rot6d_to_matrix(action[EE_ROT6D]),
         open_fraction=frac,
         finger_opening=frac * FINGER_MAX,
     )

@@ -42,6 +42,7 @@ from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
 from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry import pointcloud as pc
+from lerobot_pointflowmatch.geometry.layout import EE_DIM
 
 DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")
 REACH = 3.0  # metres: bound of TCP coordinates in the spaces (the scene spans about 2 m)
@@ -184,9 +185,10 @@ class PandaPointCloudEnv(gym.Env):
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
-        if action.shape not in ((10,), (1, 10)):  # checked before any reshape: (2, 5) is no action
+        if action.shape not in ((EE_DIM,), (1, EE_DIM)):  # checked before any reshape: (2, 5) is no action
             raise ValueError(
-                f"action must be (10,) (xyz, rot6d, gripper) or (1, 10), got shape {action.shape}."
+                f"action must be ({EE_DIM},) (xyz, rot6d, gripper) or (1, {EE_DIM}), got shape "
+                f"{action.shape}."
             )
         action = action.reshape(-1)
         if not np.isfinite(action).all():

@@ -243,6 +243,8 @@ class ActionLayout:
 
 
 EE_LAYOUT = ActionLayout.parse(EE_SPEC)
+# Where the end effector's parts sit (the simulator indexes its states and actions with these).
+EE_XYZ, EE_ROT6D, EE_GRIPPER = (block.dims for block in EE_LAYOUT.blocks)
 
 
 def action_names(feature: dict) -> list[str] | None:
