@@ -80,7 +80,8 @@ def main() -> None:
             env = PandaPointCloudEnv(
                 args.task,
                 cameras=CAMERA_SETS[n],
-                camera_size=(size, size),
+                camera_height=size,
+                camera_width=size,
                 num_points=args.points,
                 render_mode=None,
             )

@@ -34,7 +34,7 @@ KEY = "observation.pointcloud"
 
 def simulator_clouds(task: str, frames: int, size: int) -> tuple[dict[int, torch.Tensor], tuple, tuple]:
     """{camera count: (frames, count * size^2, 3) float32 world points, NaN where no return}, crop box."""
-    env = PandaPointCloudEnv(task, cameras=CAMERAS, camera_size=(size, size), render_mode=None)
+    env = PandaPointCloudEnv(task, cameras=CAMERAS, camera_height=size, camera_width=size, render_mode=None)
     depth, extrinsics = [], []
     for seed in range(frames):
         env.reset(seed=seed)

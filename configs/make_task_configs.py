@@ -36,7 +36,7 @@ def task_config(task: str, preset: str) -> dict:
     policy_overrides, points, run_overrides = PRESETS[preset]
     return {
         "dataset": {"repo_id": f"local/pfm_{task}", "root": f"data/{task}"},
-        "env": {"type": "panda_pointcloud", "task": task, "num_points": points},
+        "env": {"type": "panda_pointcloud", "task": task, "cloud": {"num_points": points}},
         "policy": {**base["policy"], **policy_overrides},
         **{k: v for k, v in base.items() if k != "policy"},
         **run_overrides,

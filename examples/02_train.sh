@@ -10,7 +10,7 @@ OMP_NUM_THREADS=1 lerobot-train --policy.type=pointflowmatch \
     --output_dir=outputs/train/open_drawer
 
 # With periodic evaluation in the simulator:
-#   ... --env.type=panda_pointcloud --env.task=open_drawer --env.num_points=256 \
+#   ... --env.type=panda_pointcloud --env.task=open_drawer --env.cloud.num_points=256 \
 #       --env_eval_freq=500 --eval.n_episodes=10 --eval.batch_size=1   (LeRobot 0.4.4: --eval_freq)
 # LeRobot 0.7 logs to trackio by default; add --trackio.enable=false to turn it off.
 # The paper's sizes (for a GPU):

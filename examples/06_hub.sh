@@ -44,6 +44,6 @@ PY
 
 # 3. Evaluate it in the simulator straight from the Hub.
 OMP_NUM_THREADS=1 lerobot-eval --policy.path="$REPO_ID" --policy.device=cpu \
-    --env.type=panda_pointcloud --env.task="$TASK" --env.num_points="$POINTS" \
+    --env.type=panda_pointcloud --env.task="$TASK" --env.cloud.num_points="$POINTS" \
     --eval.n_episodes="$EPISODES" --eval.batch_size=1 \
     --output_dir="outputs/eval/hub_${REPO_ID//\//_}" "${@:3}"

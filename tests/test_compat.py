@@ -33,7 +33,9 @@ def test_train_flags_are_lerobot_trains_own(eval_freq):
 def test_the_env_config_describes_the_simulator_for_lerobot_0_7():
     from lerobot.envs.configs import EnvConfig
 
-    env = EnvConfig.get_choice_class("panda_pointcloud")(task="open_box", num_points=32)
+    from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
+
+    env = EnvConfig.get_choice_class("panda_pointcloud")(task="open_box", cloud=CloudSettings(num_points=32))
     settings = env.sim_settings()
     assert settings["control_mode"] == "eef_pose" and len(settings["action_names"]) == 10
     assert settings["kwargs"]["gym_id"] == env.gym_id

@@ -38,6 +38,7 @@ from lerobot_pointflowmatch.cli import (
     step,
     train_progress,
 )
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, cloud_argv
 
 LATENCY_FILE = "latency.json"
 
@@ -114,6 +115,12 @@ def check_trainings_from(settings: dict) -> None:
 
 
 # ----------------------------------------------------------------------------- commands
+def budget_cloud(settings: dict) -> CloudSettings:
+    """How the budget's demos make their clouds (its points and cameras; the rest the defaults)."""
+    cameras = {"cameras": tuple(settings["cameras"])} if settings["cameras"] else {}
+    return CloudSettings(num_points=settings["points"], **cameras)
+
+
 def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
     size = str(settings["image_size"])
     return [
@@ -122,8 +129,7 @@ def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
         "--num-episodes", str(settings["num_episodes"]),
         "--root", str(data_dir),
         "--repo-id", f"local/pfm_{task}",
-        "--points", str(settings["points"]),
-        *(["--cameras", *settings["cameras"]] if settings["cameras"] else []),
+        *cloud_argv(budget_cloud(settings)),
         "--images", settings["image_camera"],
         "--image-size", size, size,
     ]  # fmt: skip
@@ -168,10 +174,14 @@ def train_command(
 def budget_recording(settings: dict, task: str) -> dict:
     """The env settings (:func:`resolve_env_settings`) that pfm-record writes for the budget's demos."""
     from lerobot_pointflowmatch.data.recording_settings import resolve_env_settings
-    from lerobot_pointflowmatch.scripts import record
 
-    args = record.build_parser().parse_args(record_command(settings, task, Path("demos"))[1:])
-    return resolve_env_settings(task, record.env_kwargs(args))
+    size = settings["image_size"]
+    env = {
+        "cloud": budget_cloud(settings),
+        "image_cameras": (settings["image_camera"],),
+        "image_size": (size, size),
+    }
+    return resolve_env_settings(task, env)
 
 
 def evaluation_env(recording: dict, images: bool) -> dict:
@@ -431,11 +441,16 @@ class Benchmark:
             step(f"    {data_dir} has no {RECORDING_FILE}: evaluating as this code's pfm-record records")
             return budget
         recorded = record["env"]
-        differ = sorted(k for k in set(budget) | set(recorded) if budget.get(k) != recorded.get(k))
+        flat_budget, flat_recorded = _flat(budget), _flat(recorded)
+        differ = sorted(
+            k for k in set(flat_budget) | set(flat_recorded) if flat_budget.get(k) != flat_recorded.get(k)
+        )
         if differ:
             step(
                 f"    NOTE: {task}'s demos were recorded with "
-                + ", ".join(f"{k}={recorded.get(k)!r} (this code: {budget.get(k)!r})" for k in differ)
+                + ", ".join(
+                    f"{k}={flat_recorded.get(k)!r} (this code: {flat_budget.get(k)!r})" for k in differ
+                )
                 + "; evaluating with the clouds they were recorded with"
             )
         return recorded
@@ -610,3 +625,9 @@ def invocation(argv: list[str] | None) -> str:
             continue
         shown_args.append(arg)
     return shlex.join(["pfm-benchmark", *shown_args])
+
+
+def _flat(settings: dict) -> dict:
+    """Env settings with the cloud's fields beside the others, as ``cloud.<field>``."""
+    out = {k: v for k, v in settings.items() if k != "cloud"}
+    return out | {f"cloud.{k}": v for k, v in settings.get("cloud", {}).items()}

@@ -15,8 +15,8 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.envs import VIDEO_CAMERA
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.registration import GYM_NAMESPACE, gym_id
-from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_NAMES
 from lerobot_pointflowmatch.processor.steps import OBS_POINTCLOUD
 
@@ -37,15 +37,7 @@ class PandaPointCloudEnvConfig(EnvConfig):
     task: str = "open_drawer"
     fps: int = 10
     episode_length: int | None = None  # None: the task's default
-    cameras: tuple[str, ...] = ("front", "left_shoulder", "right_shoulder", "overhead")
-    camera_height: int = 128
-    camera_width: int = 128
-    num_points: int = 1024
-    voxel_size: float | None = None
-    # Metres above the table top below which points are dropped; None keeps the table.
-    table_clearance: float | None = TABLE_CLEARANCE
-    use_color: bool = False
-    sampling: str = "random"
+    cloud: CloudSettings = field(default_factory=CloudSettings)  # --env.cloud.<field>
     image_cameras: tuple[str, ...] = ()
     image_height: int = 128
     image_width: int = 128
@@ -58,12 +50,14 @@ class PandaPointCloudEnvConfig(EnvConfig):
 
     def __post_init__(self) -> None:
         gym_id(self.task)  # raises on an unknown task, naming the known ones
-        point_dim = 6 if self.use_color else 3
+        point_dim = 6 if self.cloud.use_color else 3
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(EE_DIM,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(EE_DIM,)),
             # STATE, as LeRobot types the same cloud when it comes from a dataset.
-            compat.ENV_CLOUD_KEY: PolicyFeature(type=FeatureType.STATE, shape=(self.num_points, point_dim)),
+            compat.ENV_CLOUD_KEY: PolicyFeature(
+                type=FeatureType.STATE, shape=(self.cloud.num_points, point_dim)
+            ),
         }
         self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, compat.ENV_CLOUD_KEY: OBS_POINTCLOUD}
         for camera in self.image_cameras:
@@ -84,13 +78,7 @@ class PandaPointCloudEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {
-            "cameras": tuple(self.cameras),
-            "camera_size": (self.camera_height, self.camera_width),
-            "num_points": self.num_points,
-            "voxel_size": self.voxel_size,
-            "table_clearance": self.table_clearance,
-            "use_color": self.use_color,
-            "sampling": self.sampling,
+            "cloud": self.cloud.to_dict(),
             "image_cameras": tuple(self.image_cameras),
             "image_size": (self.image_height, self.image_width),
             "control_hz": float(self.fps),

@@ -29,7 +29,8 @@ Reward: 1 on success, else 0. ``render()`` returns the ``video_camera``'s RGB fr
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -37,14 +38,13 @@ import torch
 from gymnasium import spaces
 
 from lerobot_pointflowmatch.envs import VIDEO_CAMERA
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.panda import SceneConfig
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
-from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 from lerobot_pointflowmatch.geometry.layout import EE_DIM
 
-DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")
 REACH = 3.0  # metres: bound of TCP coordinates in the spaces (the scene spans about 2 m)
 
 
@@ -53,15 +53,9 @@ class PandaPointCloudEnv(gym.Env):
 
     Args:
         task: task name (``open_drawer``, ``unplug_charger``, ``close_door``, ``open_box``).
-        cameras: cameras whose depth forms the cloud (``front``, ``left_shoulder``,
-            ``right_shoulder``, ``overhead``, ``wrist``).
-        camera_size: (height, width) of the depth images.
-        num_points: points per cloud.
-        voxel_size: metres; None skips voxel downsampling.
-        table_clearance: metres; the cloud keeps points more than this above the table top
-            (the crop box's floor is raised to it). None keeps the table.
-        use_color: append rgb in [0, 1] to each point.
-        sampling: ``random`` (from the env's seeded RNG) or ``fps`` (farthest point).
+        cloud: how the clouds are made (:class:`~lerobot_pointflowmatch.envs.cloud_settings.CloudSettings`,
+            or its ``to_dict()``); None: the defaults.
+        **cloud_fields: single CloudSettings fields instead (``num_points=256``), over ``cloud``.
         image_cameras: cameras returned as RGB ``pixels`` (for image-based baselines).
         image_size: (height, width) of those images.
         control_hz: actions per simulated second.
@@ -78,13 +72,7 @@ class PandaPointCloudEnv(gym.Env):
     def __init__(
         self,
         task: str = "open_drawer",
-        cameras: Sequence[str] = DEFAULT_CAMERAS,
-        camera_size: tuple[int, int] = (128, 128),
-        num_points: int = 1024,
-        voxel_size: float | None = None,
-        table_clearance: float | None = TABLE_CLEARANCE,
-        use_color: bool = False,
-        sampling: str = "random",
+        cloud: CloudSettings | Mapping[str, Any] | None = None,
         image_cameras: Sequence[str] = (),
         image_size: tuple[int, int] = (128, 128),
         control_hz: float = 10.0,
@@ -94,18 +82,13 @@ class PandaPointCloudEnv(gym.Env):
         video_camera: str = VIDEO_CAMERA,
         video_size: tuple[int, int] = (256, 256),
         video_in_observation: bool = False,
+        **cloud_fields: Any,
     ):
         super().__init__()
-        if sampling not in ("random", "fps"):
-            raise ValueError(f"sampling must be 'random' or 'fps', got {sampling!r}.")
-        if num_points < 1:
-            raise ValueError(f"num_points must be >= 1, got {num_points}.")
-        if not cameras:
-            raise ValueError("at least one camera is needed for the point cloud.")
-        if table_clearance is not None and not (table_clearance >= 0 and np.isfinite(table_clearance)):
-            raise ValueError(
-                f"table_clearance must be >= 0 metres (or None to keep the table), got {table_clearance}."
-            )
+        cloud = CloudSettings.of(cloud)
+        if cloud_fields:
+            cloud = CloudSettings.from_dict(cloud.to_dict() | cloud_fields)
+        self.cloud = cloud
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
         if cloud_key in ("agent_pos", "pixels"):
@@ -119,13 +102,14 @@ class PandaPointCloudEnv(gym.Env):
         self.sim = TaskSim(task, scene_config, control_hz=control_hz)
         self.task_name = self.sim.task.info.name
         self.task_description = self.sim.task.info.instruction
-        self.cameras = tuple(cameras)
+        self.cameras = cloud.cameras
         self.num_points, self.voxel_size, self.use_color, self.sampling = (
-            num_points,
-            voxel_size,
-            use_color,
-            sampling,
+            cloud.num_points,
+            cloud.voxel_size,
+            cloud.use_color,
+            cloud.sampling,
         )
+        num_points, use_color = cloud.num_points, cloud.use_color
         self.image_cameras = tuple(image_cameras)
         self.render_mode = render_mode
         self.cloud_key = cloud_key
@@ -133,13 +117,13 @@ class PandaPointCloudEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": int(control_hz)}
         workspace = self.sim.task.info.workspace
         crop_low, crop_high = np.array(workspace.low), np.array(workspace.high)
-        if table_clearance is not None:
-            crop_low[2] = max(crop_low[2], self.sim.scene.table_top_z + table_clearance)
+        if cloud.table_clearance is not None:
+            crop_low[2] = max(crop_low[2], self.sim.scene.table_top_z + cloud.table_clearance)
         self.crop_low = torch.tensor(crop_low, dtype=torch.float32)
         self.crop_high = torch.tensor(crop_high, dtype=torch.float32)
 
         model = self.sim.model
-        self._depth_renderer = MultiCameraRenderer(model, self.cameras, *camera_size, rgb=use_color)
+        self._depth_renderer = MultiCameraRenderer(model, self.cameras, *cloud.camera_size, rgb=use_color)
         self._image_renderer = None
         if self.image_cameras:
             self._image_renderer = MultiCameraRenderer(model, self.image_cameras, *image_size, rgb=True)

@@ -320,7 +320,7 @@ MODEL_CARD_TEMPLATE = """---
 PointFlowMatch (Chisari et al., *Learning Robotic Manipulation Policies from Point Clouds
 with Conditional Flow Matching*, CoRL 2024), from the `lerobot_policy_pointflowmatch` plugin
 (not built into LeRobot). A PointNet encodes the last {{ config.n_obs_steps }} point clouds and
-end-effector states; a conditional 1D U-Net trained by flow matching
+robot states; a conditional 1D U-Net trained by flow matching
 (`{{ config.objective.type }}`) generates {{ config.horizon }} future actions of layout
 `{{ config.action_layout }}` in {{ config.num_inference_steps }} integration steps
 (`--policy.num_inference_steps` changes that at eval time).

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lerobot_pointflowmatch.envs.cloud_settings import add_cloud_arguments, cloud_from_args
 from lerobot_pointflowmatch.envs.tasks import TABLE_CLEARANCE, TASKS
 
 
@@ -21,20 +22,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--root", type=Path, required=True, help="dataset folder to create")
     parser.add_argument("--repo-id", default=None, help="dataset id (default local/pfm_<task>)")
     parser.add_argument("--seed", type=int, default=0, help="attempt i uses seed + i")
-    parser.add_argument("--cameras", nargs="+", default=None, help="cameras whose depth forms the cloud")
-    parser.add_argument("--camera-size", type=int, nargs=2, default=(128, 128), metavar=("H", "W"))
-    parser.add_argument("--points", type=int, default=1024, help="points per cloud")
-    parser.add_argument("--voxel-size", type=float, default=None, help="metres; default: no voxel grid")
+    add_cloud_arguments(parser)  # --cameras, --num-points (--points), --voxel-size, --sampling, ...
+    parser.add_argument(
+        "--camera-size",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("H", "W"),
+        help="--camera-height H --camera-width W",
+    )
     parser.add_argument(
         "--keep-table",
         action="store_true",
-        help=f"keep the table top in the cloud (default: points within {TABLE_CLEARANCE * 1000:g} mm of "
-        "it are dropped; evaluate with --env.table_clearance=null then)",
+        help=f"keep the table top in the cloud, --table-clearance none (default: points within "
+        f"{TABLE_CLEARANCE * 1000:g} mm of it are dropped)",
     )
-    parser.add_argument(
-        "--sampling", choices=("random", "fps"), default="random", help="how the cloud is cut to --points"
-    )
-    parser.add_argument("--color", action="store_true", help="store xyz + rgb per point")
     parser.add_argument("--images", nargs="*", default=(), metavar="CAMERA", help="also store RGB images")
     parser.add_argument("--image-size", type=int, nargs=2, default=(128, 128), metavar=("H", "W"))
     parser.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --root")
@@ -42,24 +44,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def env_kwargs(args: argparse.Namespace) -> dict:
-    """The :class:`PandaPointCloudEnv` arguments that ``args`` (from :func:`build_parser`) record with."""
-    from lerobot_pointflowmatch.envs.panda_env import DEFAULT_CAMERAS
-
+    """The :class:`PandaPointCloudEnv` arguments that ``args`` (from :func:`build_parser`) record
+    with: their :class:`CloudSettings` and the images."""
+    overrides = {}
+    if args.camera_size is not None:
+        overrides["camera_height"], overrides["camera_width"] = args.camera_size
+    if args.keep_table:
+        overrides["table_clearance"] = None
     return {
-        "cameras": tuple(args.cameras or DEFAULT_CAMERAS),
-        "camera_size": tuple(args.camera_size),
-        "num_points": args.points,
-        "voxel_size": args.voxel_size,
-        "table_clearance": None if args.keep_table else TABLE_CLEARANCE,
-        "use_color": args.color,
-        "sampling": args.sampling,
+        "cloud": cloud_from_args(args, **overrides),
         "image_cameras": tuple(args.images),
         "image_size": tuple(args.image_size),
     }
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        kwargs = env_kwargs(args)
+    except ValueError as error:  # CloudSettings names the bad field
+        parser.error(str(error))
     import datasets
 
     from lerobot_pointflowmatch.data.record import record_dataset
@@ -73,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
             args.num_episodes,
             args.repo_id,
             args.seed,
-            env_kwargs(args),
+            kwargs,
             overwrite=args.overwrite,
         )
     except FileExistsError as error:  # the recorder refuses before touching anything

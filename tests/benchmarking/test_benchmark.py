@@ -223,7 +223,8 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
     bench = runner.Benchmark(settings, tmp_path)
     budget = runner.budget_recording(settings, "close_door")
-    assert budget["num_points"] == 64 and budget["cameras"] == ["front"] and budget["image_size"] == [64, 64]
+    cloud = budget["cloud"]
+    assert cloud["num_points"] == 64 and cloud["cameras"] == ["front"] and budget["image_size"] == [64, 64]
 
     # No recording file (demos from before pfm-record wrote it): what this code's pfm-record records.
     data = tmp_path / "data"
@@ -232,22 +233,22 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     assert f"no {RECORDING_FILE}" in capsys.readouterr().out
 
     # Recorded with the table kept and other cameras: evaluated so, and said.
-    old = budget | {"table_clearance": None, "camera_size": [96, 96]}
+    old = budget | {"cloud": cloud | {"table_clearance": None, "camera_height": 96, "camera_width": 96}}
     write_recording_settings(data, old, task="close_door")
     recording = bench.demos_recording("close_door", data)
     assert recording == old
     out = capsys.readouterr().out
-    assert "table_clearance=None (this code: 0.005)" in out and "camera_size=[96, 96]" in out
+    assert "cloud.table_clearance=None (this code: 0.005)" in out and "cloud.camera_height=96" in out
 
     checkpoint = tmp_path / "checkpoint"
     for name, images in (("pfm_cfm", False), ("diffusion_images", True)):
         method = benchmark_budgets.METHODS[name]
         command = runner.eval_command(settings, method, recording, checkpoint, tmp_path / "eval", k=2)
-        assert "--env.table_clearance=null" in command and "--env.camera_height=96" in command
+        assert "--env.cloud.table_clearance=null" in command and "--env.cloud.camera_height=96" in command
         assert "--env.episode_length=10" in command and "--policy.num_inference_steps=2" in command
         assert ("--env.image_cameras=[front]" in command) == images
     kwargs = runner.evaluation_env(recording, images=False)
-    assert kwargs["table_clearance"] is None and kwargs["camera_size"] == (96, 96)
+    assert kwargs["cloud"]["table_clearance"] is None and kwargs["cloud"]["camera_height"] == 96
     assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"
     # Where this LeRobot line's preprocess_observation passes the cloud on (the latency probe).
     assert kwargs["cloud_key"] == compat.ENV_CLOUD_KEY
@@ -337,4 +338,4 @@ def test_the_latency_probes_observation_carries_the_cloud_on_this_lerobot_line()
     accepted = {"observation.pointcloud", *PointCloudProcessingConfig().source_keys}
     cloud_keys = accepted & set(converted)
     assert cloud_keys, f"no cloud among {sorted(converted)}"
-    assert converted[cloud_keys.pop()].shape == (1, recording["num_points"], 3)
+    assert converted[cloud_keys.pop()].shape == (1, recording["cloud"]["num_points"], 3)

@@ -52,8 +52,9 @@ def test_record_train_and_lerobot_eval(tmp_path):
     out = tmp_path / "eval"
     run(
         [console_script("lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=panda_pointcloud",
-         f"--env.task={TASK}", f"--env.num_points={N_POINTS}", "--env.cameras=[front,left_shoulder]",
-         "--env.episode_length=15", "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu",
+         f"--env.task={TASK}", f"--env.cloud.num_points={N_POINTS}",
+         "--env.cloud.cameras=[front,left_shoulder]", "--env.episode_length=15", "--eval.n_episodes=2",
+         "--eval.batch_size=1", "--policy.device=cpu",
          f"--output_dir={out}"],
         tmp_path,
     )  # fmt: skip
@@ -83,8 +84,8 @@ def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):
          "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
          "--steps=2", "--batch_size=2", "--save_freq=2", "--num_workers=0",
-         "--env.type=panda_pointcloud", f"--env.task={TASK}", f"--env.num_points={N_POINTS}",
-         "--env.cameras=[front]", "--env.episode_length=3", *compat.train_cli_flags(eval_freq=2),
+         "--env.type=panda_pointcloud", f"--env.task={TASK}", f"--env.cloud.num_points={N_POINTS}",
+         "--env.cloud.cameras=[front]", "--env.episode_length=3", *compat.train_cli_flags(eval_freq=2),
          "--eval.n_episodes=1",
          "--eval.batch_size=1", f"--output_dir={out}"],
         tmp_path,

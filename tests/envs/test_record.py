@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -14,6 +15,8 @@ from lerobot_pointflowmatch.data.recording_settings import (
     read_recording_settings,
     resolve_env_settings,
 )
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, cloud_argv
+from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
 from lerobot_pointflowmatch.scripts import record as record_cli
 
 ENV = {"cameras": ("front",), "num_points": 32}
@@ -107,22 +110,26 @@ def test_record_with_images_and_colour(tmp_path):
     assert frame["observation.images.wrist"].shape == (3, 128, 128)  # LeRobot's channel-first
     assert frame["observation.images.front"].float().std() > 0.01  # a real image, not a blank
     saved = read_recording_settings(root)["env"]
-    assert saved["use_color"] and saved["image_cameras"] == ["front", "wrist"]
-    assert saved["table_clearance"] is None and saved["sampling"] == "fps" and saved["num_points"] == 16
+    cloud = saved["cloud"]
+    assert cloud["use_color"] and saved["image_cameras"] == ["front", "wrist"]
+    assert cloud["table_clearance"] is None and cloud["sampling"] == "fps" and cloud["num_points"] == 16
 
 
 def test_the_recording_settings_rebuild_the_same_env_in_lerobot_eval(tmp_path):
     """meta/pfm_recording.json -> --env.* flags -> the env config lerobot-eval builds: same clouds."""
-    env = {"cameras": ("front",), "num_points": 16, "voxel_size": 0.01, "camera_size": (64, 48)}
+    cloud = CloudSettings(
+        cameras=("front",), num_points=16, voxel_size=0.01, camera_height=64, camera_width=48
+    )
+    env = {"cloud": cloud}
     record.record_dataset(tmp_path / "d", "close_door", 1, seed=3, env_kwargs=env, progress=False)
     saved = read_recording_settings(tmp_path / "d")
     assert (saved["seed"], saved["episodes"], saved["attempts"]) == (3, 1, 1)
     assert saved["env"] == resolve_env_settings("close_door", env) and saved["env"]["task"] == "close_door"
-    assert saved["env"]["table_clearance"] > 0 and saved["env"]["voxel_size"] == 0.01
+    assert CloudSettings.from_dict(saved["env"]["cloud"]) == cloud and cloud.table_clearance > 0
 
     for images in (True, False):
         rebuilt = parse_env_flags(eval_env_flags(saved["env"], images=images))
-        assert rebuilt.task == "close_door"
+        assert rebuilt.task == "close_door" and rebuilt.cloud == cloud
         expected = {k: v for k, v in saved["env"].items() if k != "task"}
         if not images:
             expected["image_cameras"] = []
@@ -133,16 +140,79 @@ def test_the_recording_settings_rebuild_the_same_env_in_lerobot_eval(tmp_path):
     other = resolve_env_settings(
         "open_box",
         {
-            "table_clearance": None,
-            "sampling": "fps",
-            "use_color": True,
+            "cloud": {"table_clearance": None, "sampling": "fps", "use_color": True},
             "image_cameras": ("wrist",),
             "control_hz": 5,
         },
     )
     rebuilt = parse_env_flags(eval_env_flags(other)).gym_kwargs
-    assert rebuilt["table_clearance"] is None and rebuilt["sampling"] == "fps" and rebuilt["use_color"]
+    assert rebuilt["cloud"]["table_clearance"] is None and rebuilt["cloud"]["sampling"] == "fps"
+    assert rebuilt["cloud"]["use_color"]
     assert rebuilt["image_cameras"] == ("wrist",) and rebuilt["control_hz"] == 5.0
+
+
+def test_every_cloud_setting_reaches_each_place_with_no_mapping():
+    """Each CloudSettings field, set to a non-default value, survives the whole round trip that
+    an evaluation of recorded demos takes: pfm-record's flags -> the env's arguments -> the
+    recording file's entry -> lerobot-eval's --env.cloud.* flags -> the EnvConfig -> the gym
+    kwargs -> the env. The fields are read from the type, so a new field is checked too."""
+    others = {
+        "cameras": ("front", "wrist"),
+        "camera_height": 64,
+        "camera_width": 48,
+        "num_points": 12,
+        "voxel_size": 0.02,
+        "table_clearance": None,
+        "use_color": True,
+        "sampling": "fps",
+    }
+    assert set(others) == {f.name for f in dataclasses.fields(CloudSettings)}, "give the new field a value"
+    for name, value in others.items():
+        cloud = CloudSettings(**{name: value})
+        assert getattr(cloud, name) != getattr(CloudSettings(), name)
+        args = record_cli.build_parser().parse_args(
+            ["--task", "close_door", "--num-episodes", "1", "--root", "x", *cloud_argv(cloud)]
+        )
+        kwargs = record_cli.env_kwargs(args)
+        assert kwargs["cloud"] == cloud
+        settings = json.loads(json.dumps(resolve_env_settings("close_door", kwargs)))  # as the file holds it
+        rebuilt = parse_env_flags(eval_env_flags(settings))
+        assert rebuilt.cloud == cloud, name
+        env = PandaPointCloudEnv(
+            "close_door", **{k: v for k, v in rebuilt.gym_kwargs.items() if k != "episode_steps"}
+        )
+        assert env.cloud == cloud, name
+        env.close()
+
+
+def test_recording_files_written_before_the_cloud_had_its_own_type_still_load(tmp_path):
+    """Datasets recorded by older pfm-record keep their flat settings; they are read as today's."""
+    (tmp_path / "meta").mkdir()
+    flat = {
+        "task": "close_door",
+        "cameras": ["front"],
+        "camera_size": [96, 64],
+        "num_points": 16,
+        "voxel_size": None,
+        "table_clearance": None,
+        "use_color": False,
+        "sampling": "fps",
+        "image_cameras": [],
+        "image_size": [128, 128],
+        "control_hz": 10.0,
+    }
+    (tmp_path / RECORDING_FILE).write_text(json.dumps({"env": flat, "seed": 0}))
+    env = read_recording_settings(tmp_path)["env"]
+    cloud = CloudSettings(
+        cameras=("front",),
+        camera_height=96,
+        camera_width=64,
+        num_points=16,
+        table_clearance=None,
+        sampling="fps",
+    )
+    assert CloudSettings.from_dict(env["cloud"]) == cloud
+    assert parse_env_flags(eval_env_flags(flat)).cloud == cloud
 
 
 def test_recording_settings_errors_name_the_problem(tmp_path):
@@ -171,7 +241,7 @@ def test_pfm_record_prints_the_matching_lerobot_eval_flags(tmp_path, capsys):
     assert "kept 1/1" in out
     line = next(line for line in out.splitlines() if "lerobot-eval" in line)
     flags = [f for f in line.split() if f.startswith("--env.")]
-    rebuilt = parse_env_flags(flags).gym_kwargs
-    assert rebuilt["num_points"] == 16 and rebuilt["cameras"] == ("front",)
+    rebuilt = parse_env_flags(flags).gym_kwargs["cloud"]
+    assert rebuilt["num_points"] == 16 and rebuilt["cameras"] == ["front"]
     assert rebuilt["table_clearance"] is None and rebuilt["sampling"] == "fps"
-    assert read_recording_settings(root)["env"]["table_clearance"] is None
+    assert read_recording_settings(root)["env"]["cloud"]["table_clearance"] is None

@@ -207,7 +207,7 @@ def test_lerobot_eval_runs_from_the_hub_id(pushed, tmp_path):
     before = len(hub.requests)
     run(
         [console_script("lerobot-eval"), f"--policy.path={REPO_ID}", "--env.type=panda_pointcloud",
-         f"--env.task={TASK}", f"--env.num_points={N_POINTS}", "--env.cameras=[front]",
+         f"--env.task={TASK}", f"--env.cloud.num_points={N_POINTS}", "--env.cloud.cameras=[front]",
          "--env.episode_length=5", "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu",
          f"--output_dir={out}"],
         tmp_path,
@@ -234,7 +234,7 @@ def test_example_06_pushes_a_checkpoint_and_loads_it_back(pushed, tmp_path):
     bin_dir = str(Path(sys.executable).parent)  # hf, python and lerobot-eval of this venv
     result = run(
         ["bash", str(REPO / "examples" / "06_hub.sh"), repo_id, str(checkpoint),
-         "--env.cameras=[front]", "--env.episode_length=3"],
+         "--env.cloud.cameras=[front]", "--env.episode_length=3"],
         tmp_path,
         PATH=bin_dir + os.pathsep + os.environ["PATH"], TASK=TASK, POINTS=str(N_POINTS), EPISODES="1",
     )  # fmt: skip
