@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 from lerobot_pointflowmatch.flows import cfm, cfm_so3, ddim  # noqa: F401  (register the objectives)
-from lerobot_pointflowmatch.flows.base import FlowObjective, ObjectiveConfig, VelocityNet
+from lerobot_pointflowmatch.flows.base import Draw, FlowObjective, ObjectiveConfig, VelocityNet
 from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM
 from lerobot_pointflowmatch.flows.cfm_so3 import SO3CFM, SO3CFMConfig
 from lerobot_pointflowmatch.flows.ddim import DDIM, DDIMConfig
@@ -41,6 +41,7 @@ __all__ = [
     "CFMConfig",
     "DDIM",
     "DDIMConfig",
+    "Draw",
     "EuclideanCFM",
     "FlowObjective",
     "ObjectiveConfig",

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import draccus
 import torch
@@ -125,7 +125,7 @@ class FlowObjective(ABC):
             (B, H, output_layout.dim) unreduced loss; the caller weights its blocks and reduces it.
         """
 
-    @abstractmethod
+    @torch.no_grad()
     def sample(
         self,
         net: VelocityNet,
@@ -139,9 +139,30 @@ class FlowObjective(ABC):
         Args:
             net: the trained network.
             cond: (B, C) condition.
-            shape: (H, D) of one sequence.
+            shape: (H, D) of one sequence; D must be the action layout's width.
             num_steps: k, the number of network evaluations.
             generator: optional RNG for the initial noise (global RNG when None).
         Returns:
             (B, H, D) action sequences in normalized space.
         """
+        horizon, dim = shape
+        if dim != self.action_layout.dim:
+            raise ValueError(
+                f"{type(self).__name__} samples actions of layout '{self.action_layout}' "
+                f"({self.action_layout.dim} dims), got shape {tuple(shape)}."
+            )
+        return self.draw(net, cond, Draw(cond.shape[0], horizon, num_steps, generator))
+
+    @abstractmethod
+    def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:
+        """(B, H, D) normalized samples for ``request``; :meth:`sample` checked the shape."""
+
+
+class Draw(NamedTuple):
+    """What :meth:`FlowObjective.sample` asks an objective to draw: ``batch`` sequences of
+    ``horizon`` steps in ``num_steps`` network evaluations, noise from ``generator``."""
+
+    batch: int
+    horizon: int
+    num_steps: int
+    generator: torch.Generator | None = None

@@ -23,6 +23,7 @@ import torch
 from torch import Tensor
 
 from lerobot_pointflowmatch.flows.base import (
+    Draw,
     FlowObjective,
     ObjectiveConfig,
     VelocityNet,
@@ -75,6 +76,11 @@ def velocity_from_output(prediction_type: str, out: Tensor, z_t: Tensor, t: Tens
     return (out - z_t) / (1 - t).clamp(min=1e-3)[:, None, None]
 
 
+def times_like(cond: Tensor, t: float) -> Tensor:
+    """(B,) the time ``t`` for each of ``cond``'s (B, C) rows, on its device and dtype."""
+    return torch.full((cond.shape[0],), t, device=cond.device, dtype=cond.dtype)
+
+
 def regression_target(prediction_type: str, z1: Tensor, velocity: Tensor) -> Tensor:
     """What the network is regressed on: the path's velocity, or the clean sample ``z1``."""
     return velocity if prediction_type == "velocity" else z1
@@ -105,19 +111,11 @@ class EuclideanCFM(FlowObjective):
         out = net(z_t, t * self.config.time_scale, cond)
         return (out - regression_target(self.config.prediction_type, z1, velocity)) ** 2
 
-    @torch.no_grad()
-    def sample(
-        self,
-        net: VelocityNet,
-        cond: Tensor,
-        shape: tuple[int, int],
-        num_steps: int,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
-        batch = cond.shape[0]
-        z0 = self.path.source((batch, *shape), cond, generator)
+    def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:
+        shape = (request.batch, request.horizon, self.action_layout.dim)
+        z0 = self.path.source(shape, cond, request.generator)
 
         def velocity(z: Tensor, t: float) -> Tensor:
-            return self.velocity(net, z, torch.full((batch,), t, device=cond.device, dtype=cond.dtype), cond)
+            return self.velocity(net, z, times_like(cond, t), cond)
 
-        return euler(z0, velocity, self.path.advance, self.times(num_steps))
+        return euler(z0, velocity, self.path.advance, self.times(request.num_steps))

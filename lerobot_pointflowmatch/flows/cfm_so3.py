@@ -28,8 +28,14 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from lerobot_pointflowmatch.flows.base import ObjectiveConfig, VelocityNet
-from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM, regression_target, velocity_from_output
+from lerobot_pointflowmatch.flows.base import Draw, ObjectiveConfig, VelocityNet
+from lerobot_pointflowmatch.flows.cfm import (
+    CFMConfig,
+    EuclideanCFM,
+    regression_target,
+    times_like,
+    velocity_from_output,
+)
 from lerobot_pointflowmatch.flows.paths import SO3GeodesicPath
 from lerobot_pointflowmatch.flows.solvers import euler
 from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ROT6D, ROTVEC, ActionLayout
@@ -168,37 +174,22 @@ class SO3CFM(EuclideanCFM):
         target = self._assemble(self.output_layout, e_target, list(w.unbind(-2)), ROTVEC)
         return (out - target) ** 2
 
-    @torch.no_grad()
-    def sample(
-        self,
-        net: VelocityNet,
-        cond: Tensor,
-        shape: tuple[int, int],
-        num_steps: int,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
-        batch, (horizon, dim) = cond.shape[0], shape
-        if dim != self.action_layout.dim:
-            raise ValueError(
-                f"cfm_so3 samples actions of layout '{self.action_layout}' ({self.action_layout.dim} dims), "
-                f"got shape {shape}."
-            )
+    def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:
+        batch, horizon, generator = request.batch, request.horizon, request.generator
         start = (
             self.path.source((batch, horizon, len(self._euclidean_index)), cond, generator),
             self.rotation_path.source((batch, horizon, len(self._rot6d_dims)), cond, generator),
         )
 
         def velocity(state: tuple[Tensor, Tensor], t: float) -> tuple[Tensor, Tensor]:
-            return self.velocity(
-                net, *state, torch.full((batch,), t, device=cond.device, dtype=cond.dtype), cond
-            )
+            return self.velocity(net, *state, times_like(cond, t), cond)
 
         def advance(
             state: tuple[Tensor, Tensor], v: tuple[Tensor, Tensor], dt: float
         ) -> tuple[Tensor, Tensor]:
             return self.path.advance(state[0], v[0], dt), self.rotation_path.advance(state[1], v[1], dt)
 
-        e, r = euler(start, velocity, advance, self.times(num_steps))
+        e, r = euler(start, velocity, advance, self.times(request.num_steps))
         out = self._net_input(e, r)
         # Remove the float drift of the product of k rotations (~1e-7 per step).
         for dims in self._rot6d_dims:

@@ -25,6 +25,7 @@ from diffusers import DDIMScheduler
 from torch import Tensor
 
 from lerobot_pointflowmatch.flows.base import (
+    Draw,
     FlowObjective,
     ObjectiveConfig,
     VelocityNet,
@@ -108,24 +109,16 @@ class DDIM(FlowObjective):
             target = self.scheduler.get_velocity(actions, noise, t)
         return (out - target) ** 2
 
-    @torch.no_grad()
-    def sample(
-        self,
-        net: VelocityNet,
-        cond: Tensor,
-        shape: tuple[int, int],
-        num_steps: int,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
-        if not 1 <= num_steps <= self.train_steps:
+    def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:
+        if not 1 <= request.num_steps <= self.train_steps:
             raise ValueError(
                 f"num_inference_steps must be in [1, objective.train_steps={self.train_steps}], "
-                f"got {num_steps}"
+                f"got {request.num_steps}"
             )
-        batch = cond.shape[0]
-        x = torch.randn((batch, *shape), generator=generator, device=cond.device, dtype=cond.dtype)
+        batch, shape = request.batch, (request.batch, request.horizon, self.action_layout.dim)
+        x = torch.randn(shape, generator=request.generator, device=cond.device, dtype=cond.dtype)
         scheduler = self.scheduler
-        scheduler.set_timesteps(num_steps, device=cond.device)  # cheap; k may change between calls
+        scheduler.set_timesteps(request.num_steps, device=cond.device)  # cheap; k may change between calls
         for t in scheduler.timesteps:
             out = net(x, torch.full((batch,), int(t), device=cond.device, dtype=torch.long), cond)
             x = scheduler.step(out, int(t), x, eta=0.0).prev_sample

@@ -35,8 +35,8 @@ class Regression(FlowObjective):
         zeros = torch.zeros_like(actions)
         return (net(zeros, torch.zeros(actions.shape[0]), cond) * self.config.scale - actions) ** 2
 
-    def sample(self, net, cond, shape, num_steps, generator=None):
-        zeros = torch.zeros((cond.shape[0], *shape), dtype=cond.dtype)
+    def draw(self, net, cond, request):
+        zeros = torch.zeros((request.batch, request.horizon, self.action_layout.dim), dtype=cond.dtype)
         return net(zeros, torch.zeros(cond.shape[0]), cond) * self.config.scale
 
 
