@@ -24,22 +24,57 @@ class Method:
     k_sweep: bool = False  # evaluate at every --ks too
     images: bool = False  # reads the RGB image instead of the cloud
     chance: bool = False  # no policy: random actions (see random_action_success)
+    prediction: str | None = None  # what the network predicts (--policy.objective.prediction_type)
+
+    @property
+    def objective_flags(self) -> tuple[str, ...]:
+        """The method's own objective flags, after (so over) the budget's."""
+        return (f"--policy.objective.prediction_type={self.prediction}",) if self.prediction else ()
 
 
-# The objectives' methods as the report names them; any other registered objective joins the
-# benchmark as "points + <name>".
-OBJECTIVE_METHODS = {
-    "cfm": Method("pfm_cfm", "PointFlowMatch (points, CFM)", "pointflowmatch", "cfm", k_sweep=True),
-    "ddim": Method("pfm_ddim", "points + DDIM", "pointflowmatch", "ddim", k_sweep=True),
-    "cfm_so3": Method("pfm_cfm_so3", "points + CFM on SO(3)", "pointflowmatch", "cfm_so3"),
+# What the network predicts is a benchmark axis of its own: each objective runs with the paper's
+# parametrization and with the clean chunk (issue: at the main job's budget it decides the
+# result more than flow vs diffusion does). objective -> (paper's, clean chunk).
+PARAMETRIZATIONS = {
+    "cfm": ("velocity", "sample"),
+    "ddim": ("epsilon", "sample"),
+    "cfm_so3": ("velocity", "sample"),
 }
+PREDICTION_NAMES = {"velocity": "velocity", "sample": "clean chunk", "epsilon": "noise", "v_prediction": "v"}
+OBJECTIVE_NAMES = {"cfm": "CFM", "ddim": "DDIM", "cfm_so3": "CFM on SO(3)"}
+# The method names runs were stored under before the axis existed keep their meaning: the CPU
+# preset's parametrization (CFM: clean chunk, DDIM: noise).
+LEGACY_PREDICTIONS = {"cfm": "sample", "ddim": "epsilon", "cfm_so3": "sample"}
+
+
+def objective_methods(objective: str) -> list[Method]:
+    """The benchmark's methods for one registered objective: one per parametrization it has
+    (an objective without a known pair joins as "points + <name>" with its defaults)."""
+    name = OBJECTIVE_NAMES.get(objective, objective)
+    if objective not in PARAMETRIZATIONS:
+        return [Method(f"pfm_{objective}", f"points + {name}", "pointflowmatch", objective, k_sweep=True)]
+    methods = []
+    # The legacy name first: the report's main row stays where it was.
+    for prediction in sorted(PARAMETRIZATIONS[objective], key=lambda p: p != LEGACY_PREDICTIONS[objective]):
+        legacy = prediction == LEGACY_PREDICTIONS[objective]
+        label = f"{name} / {PREDICTION_NAMES[prediction]}"
+        methods.append(
+            Method(
+                f"pfm_{objective}" if legacy else f"pfm_{objective}_{prediction}",
+                f"PointFlowMatch (points, {label})" if objective == "cfm" and legacy else f"points + {label}",
+                "pointflowmatch",
+                objective,
+                k_sweep=True,
+                prediction=prediction,
+            )
+        )
+    return methods
+
+
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        *(
-            OBJECTIVE_METHODS.get(name) or Method(f"pfm_{name}", f"points + {name}", "pointflowmatch", name)
-            for name in objective_configs()
-        ),
+        *(method for objective in objective_configs() for method in objective_methods(objective)),
         Method(
             "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
         ),
@@ -62,9 +97,9 @@ PFM_PAPER_FLAGS = [
     "--policy.scheduler_warmup_steps=5000",
     "--policy.ema_half_life_steps=1000",
 ]
-# ... and its flow objectives' settings (DDIM keeps its defaults, the paper's).
+# ... and its flow objectives' settings (DDIM keeps its defaults, the paper's; what the network
+# predicts is each method's own, see PARAMETRIZATIONS).
 PAPER_FLOW_FLAGS = (
-    "--policy.objective.prediction_type=velocity",
     "--policy.objective.integration_schedule=exponential",
     "--policy.objective.schedule_decay=4.0",
     "--policy.objective.time_scale=20.0",

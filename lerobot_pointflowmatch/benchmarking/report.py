@@ -16,17 +16,28 @@ from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS
 
 # The paper (Chisari et al., CoRL 2024): RLBench, 8 tasks, 100 episodes x 3 seeds, k = 50.
 # A different benchmark (other tasks, simulator, demos and budget): for reference only.
+# The paper's numbers belong to its parametrizations: CFM and CFM on SO(3) predict the velocity,
+# DDIM the noise.
 PAPER_MEAN = {
-    "pfm_cfm": 67.8,
+    "pfm_cfm_velocity": 67.8,
     "pfm_ddim": 68.0,
-    "pfm_cfm_so3": 67.4,
+    "pfm_cfm_so3_velocity": 67.4,
     "diffusion_images": 18.7,
 }
 PAPER_KS = (1, 2, 4, 8, 16, 50)
 PAPER_K = {
-    "pfm_cfm": {"success": (36.8, 61.9, 66.0, 68.8, 69.3, 67.8), "latency_ms": (29, 49, 85, 149, 189, 354)},
+    "pfm_cfm_velocity": {
+        "success": (36.8, 61.9, 66.0, 68.8, 69.3, 67.8),
+        "latency_ms": (29, 49, 85, 149, 189, 354),
+    },
     "pfm_ddim": {"success": (19.4, 13.5, 66.3, 66.9, 66.3, 68.0), "latency_ms": (30, 50, 89, 149, 190, 362)},
 }
+
+
+def short_label(method: str) -> str:
+    """A method's label without its input ("CFM / velocity") for the k-sweep rows and lines."""
+    label = METHODS[method].label
+    return label.removeprefix("PointFlowMatch (points, ").removeprefix("points + ").removesuffix(")")
 
 
 def mean_std(values: list[float]) -> tuple[float, float, int] | None:
@@ -172,7 +183,7 @@ def render_markdown(
             "|---|" + "---:|" * len(ks),
         ]
         for m in k_methods:
-            name = "CFM" if METHODS[m].objective == "cfm" else "DDIM"
+            name = short_label(m)
             for key, unit, digits in (("success", "success (%)", 1), ("latency_ms", "latency (ms)", 1)):
                 ours = [
                     cell(across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)), digits)
@@ -288,7 +299,7 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
 
     fig, (ax_s, ax_t) = plt.subplots(1, 2, figsize=(9, 3.6))
     for m in (m for m in methods if METHODS[m].k_sweep):
-        name = "CFM" if METHODS[m].objective == "cfm" else "DDIM"
+        name = short_label(m)
         for ax, key in ((ax_s, "success"), (ax_t, "latency_ms")):
             stats = [across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks]
             pts = [(k, st) for k, st in zip(ks, stats, strict=True) if st]

@@ -20,7 +20,7 @@ TASKS = ["close_door", "open_box"]
 
 
 def fake_results() -> dict:
-    """Two tasks, two seeds, every method; cfm and ddim with a k sweep 1, 2, 4."""
+    """Two tasks, two seeds, every method; every PointFlowMatch method with a k sweep 1, 2, 4."""
     runs = {}
     for t, task in enumerate(TASKS):
         for method in benchmark_budgets.METHODS.values():
@@ -74,19 +74,35 @@ def test_markdown_table_from_a_results_dict(tmp_path):
     markdown = benchmark_report.render_markdown(results)
     (header,) = table_rows(markdown, "method")
     assert header == ["method", "`close_door`", "`open_box`", "mean", "paper (RLBench, 8 tasks)"]
-    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM)")
+    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")
     # close_door: seeds 10 and 30; open_box: 20 and 40; per-seed task means 15 and 35.
-    assert cfm[1:] == ["20.0 ± 14.1", "30.0 ± 14.1", "25.0 ± 14.1", "67.8"]
+    # The paper's numbers stand beside its own parametrizations only (CFM / velocity, DDIM / noise).
+    assert cfm[1:] == ["20.0 ± 14.1", "30.0 ± 14.1", "25.0 ± 14.1", "–"]
+    assert table_rows(markdown, "points + CFM / velocity")[0][1:] == cfm[1:-1] + ["67.8"]
     (diffusion,) = table_rows(markdown, "Diffusion Policy")
     assert diffusion[-1] == "18.7"
-    assert table_rows(markdown, "points + DDIM")[0][-1] == "68.0"
-    assert table_rows(markdown, "points + CFM on SO(3)")[0][-1] == "67.4"
+    assert table_rows(markdown, "points + DDIM / noise")[0][-1] == "68.0"
+    assert table_rows(markdown, "points + DDIM / clean chunk")[0][-1] == "–"
+    assert table_rows(markdown, "points + CFM on SO(3) / velocity")[0][-1] == "67.4"
     assert table_rows(markdown, "Random actions")[0][-1] == "–"  # chance level: no paper number
-    # The k table: ours beside the paper's at the same k.
-    assert table_rows(markdown, "CFM success (%), ours")[0][1:] == ["10.0 ± 0.0", "20.0 ± 0.0", "40.0 ± 0.0"]
-    assert table_rows(markdown, "CFM success (%), paper")[0][1:] == ["36.8", "61.9", "66.0"]
-    assert table_rows(markdown, "DDIM latency (ms), ours")[0][1:] == ["2.5 ± 0.7", "4.5 ± 0.7", "8.5 ± 0.7"]
-    assert table_rows(markdown, "DDIM latency (ms), paper")[0][1:] == ["30", "50", "89"]
+    # The k table: every objective and parametrization, ours beside the paper's at the same k.
+    ten_twenty_forty = ["10.0 ± 0.0", "20.0 ± 0.0", "40.0 ± 0.0"]
+    for name in (
+        "CFM / clean chunk",
+        "CFM / velocity",
+        "DDIM / noise",
+        "DDIM / clean chunk",
+        "CFM on SO(3) / velocity",
+    ):
+        assert table_rows(markdown, f"{name} success (%), ours")[0][1:] == ten_twenty_forty
+    assert table_rows(markdown, "CFM / velocity success (%), paper")[0][1:] == ["36.8", "61.9", "66.0"]
+    assert not table_rows(markdown, "CFM / clean chunk success (%), paper")
+    assert table_rows(markdown, "DDIM / noise latency (ms), ours")[0][1:] == [
+        "2.5 ± 0.7",
+        "4.5 ± 0.7",
+        "8.5 ± 0.7",
+    ]
+    assert table_rows(markdown, "DDIM / noise latency (ms), paper")[0][1:] == ["30", "50", "89"]
     for text in (
         "Test CPU (2 cores)",
         "lerobot 0.4.4",
@@ -99,7 +115,11 @@ def test_markdown_table_from_a_results_dict(tmp_path):
     # A missing seed leaves the cell on the other seed and the mean column on complete seeds.
     del results["runs"]["open_box"]["pfm_cfm"]["1"]
     markdown = benchmark_report.render_markdown(results)
-    assert table_rows(markdown, "PointFlowMatch (points, CFM)")[0][1:4] == ["20.0 ± 14.1", "20.0", "15.0"]
+    assert table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")[0][1:4] == [
+        "20.0 ± 14.1",
+        "20.0",
+        "15.0",
+    ]
 
     success_png, k_png = benchmark_report.write_report(results, tmp_path / "RESULTS.md")
     assert success_png.name == "results_success.png" and k_png.name == "results_k.png"

@@ -182,6 +182,24 @@ def test_ddim_k1_returns_the_predicted_clean_sample():
     torch.testing.assert_close(out, expected.clamp(-1, 1))
 
 
+def test_ddim_clean_chunk_prediction_at_k1_returns_the_networks_estimate():
+    """DDIM predicting the clean chunk (prediction_type="sample"): at k = 1 the sample is the
+    network's own estimate at the noisiest timestep (clipped to [-1, 1]), as for CFM's."""
+    objective = DDIM(DDIMConfig(prediction_type="sample"))
+    estimate = torch.rand(3, H, 10, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) * 3 - 1.5
+    calls: list = []
+
+    def net(x, t, cond):
+        calls.append(t)
+        return estimate
+
+    cond = torch.zeros(3, 1, dtype=torch.float64)
+    out = objective.sample(net, cond, (H, 10), num_steps=1, generator=torch.Generator().manual_seed(0))
+    assert len(calls) == 1 and calls[0].tolist() == [99, 99, 99]
+    assert float(estimate.abs().max()) > 1  # so the clipping matters
+    torch.testing.assert_close(out, estimate.clamp(-1, 1), atol=1e-12, rtol=0)
+
+
 @pytest.mark.parametrize("k", [2, 4, 8, 16, 50, 100])
 def test_ddim_with_a_perfect_network_lands_on_the_sample(k):
     x0 = torch.rand(1, H, 10, dtype=torch.float64) * 1.6 - 0.8

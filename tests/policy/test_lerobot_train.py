@@ -12,6 +12,7 @@ from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
 from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.benchmarking.budgets import PARAMETRIZATIONS
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
 
 pytestmark = pytest.mark.slow
@@ -30,13 +31,19 @@ def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return run_cli(["lerobot-train", *args], cwd)
 
 
-@pytest.mark.parametrize("objective", ["cfm", "cfm_so3", "ddim"])
-def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, objective):
+# Each objective under both of its parametrizations (the benchmark's axis): the paper's and the
+# clean chunk.
+PARAMETRIZED = [(o, p) for o, predictions in PARAMETRIZATIONS.items() for p in predictions]
+
+
+@pytest.mark.parametrize("objective, prediction", PARAMETRIZED)
+def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, objective, prediction):
     out = tmp_path / "run"
     run_train(
         [
             "--policy.type=pointflowmatch",
             f"--policy.objective.type={objective}",
+            f"--policy.objective.prediction_type={prediction}",
             "--dataset.repo_id=local/pfm_synthetic_reach",
             f"--dataset.root={dataset_root}",
             "--policy.device=cpu",
@@ -62,6 +69,7 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
         config["type"] == "pointflowmatch"
         and config["horizon"] == 8
         and config["objective"]["type"] == objective
+        and config["objective"]["prediction_type"] == prediction
     )
 
     from lerobot.policies.factory import make_pre_post_processors
