@@ -14,6 +14,8 @@ find_python = $(shell for p in $(1); do $$p -c 'import sys; sys.exit(not ($(2)))
 ifeq ($(LEROBOT),0.7)
 VENV ?= .venv
 LEROBOT_REQUIREMENT := lerobot[dataset,training,diffusion]==0.7.*
+# The primary line also gets Meta-World (--env.type=metaworld_pointcloud); its tests skip elsewhere.
+EXTRAS := test,metaworld
 PYTHON ?= $(call find_python,python3.12 python3.13 $(PYENV_VERSIONS)/3.12*/bin/python3.12 $(PYENV_VERSIONS)/3.13*/bin/python3.13,sys.version_info >= (3, 12))
 else ifeq ($(LEROBOT),0.6)
 VENV ?= .venvs/lerobot-0.6
@@ -26,6 +28,7 @@ PYTHON ?= $(call find_python,python3.11 python3.10 $(PYENV_VERSIONS)/3.11*/bin/p
 else
 $(error LEROBOT must be 0.7, 0.6 or 0.4, got $(LEROBOT))
 endif
+EXTRAS ?= test
 BIN := $(VENV)/bin
 
 .PHONY: setup demo test test-fast test-line bench lint clean
@@ -48,7 +51,7 @@ $(VENV)/.installed: pyproject.toml
 		|| { echo "could not install $(USB_PACKAGES); install it (open3d needs it)"; exit 1; }; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e ".[test]" "$(LEROBOT_REQUIREMENT)"
+	$(BIN)/python -m pip install -e ".[$(EXTRAS)]" "$(LEROBOT_REQUIREMENT)"
 	$(BIN)/python -m pip check
 	touch $@
 

@@ -149,6 +149,9 @@ class MultiCameraRenderer:
         height / width: image size H x W for every camera.
         geom_groups: geom groups to draw (0..5). The Panda scene puts scene and task
             objects in 0, the robot in 1 and visual-only robot details in 2.
+        site_groups: site groups to draw (default none: sites are markers, not surfaces; a
+            scene whose markers are part of what the policy should see, such as Meta-World's
+            goal sphere, names their groups).
         max_depth: optional range limit (m); farther pixels read as 0 like a real sensor.
         rgb: also read colour (False saves the colour read-back when only depth is used).
 
@@ -165,6 +168,7 @@ class MultiCameraRenderer:
         geom_groups: Iterable[int] = (0, 1, 2),
         max_depth: float | None = None,
         rgb: bool = True,
+        site_groups: Iterable[int] = (),
     ):
         self.model = model
         self.height, self.width = int(height), int(width)
@@ -204,12 +208,14 @@ class MultiCameraRenderer:
         for g in range(len(self._opt.geomgroup)):
             self._opt.geomgroup[g] = int(g in groups)
         for arr in (
-            self._opt.sitegroup,
             self._opt.jointgroup,
             self._opt.tendongroup,
             self._opt.actuatorgroup,
         ):
-            arr[:] = 0  # draw geometry only: sites, tendons etc. would show up in depth
+            arr[:] = 0  # draw geometry only: joints, tendons etc. would show up in depth
+        sites = set(site_groups)  # and sites only where asked
+        for g in range(len(self._opt.sitegroup)):
+            self._opt.sitegroup[g] = int(g in sites)
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)

@@ -120,3 +120,21 @@ def test_depth_to_world_points_drops_invalid():
         points, [[10 + (0 - 1) / 2 * 1, (0 - 0.5) / 2 * 1, 1], [10 + (2 - 1) / 2 * 3, (1 - 0.5) / 2 * 3, 3]]
     )
     assert depth_to_world_points(depth, K, T, max_depth=2.0).shape == (1, 3)
+
+
+def test_sites_are_drawn_only_in_the_groups_asked_for():
+    """Sites are markers: left out of depth unless their group is named (Meta-World's goal)."""
+    model = mujoco.MjModel.from_xml_string(
+        """<mujoco><worldbody>
+        <camera name="down" pos="0 0 1" xyaxes="1 0 0 0 1 0" fovy="40"/>
+        <site name="marker" pos="0 0 0" size="0.1" group="0" rgba="0 1 0 1"/>
+        </worldbody></mujoco>"""
+    )
+    model.vis.quality.offsamples = 0
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with MultiCameraRenderer(model, ["down"], 32, 32) as renderer:
+        assert not renderer.render(data)["down"].depth.any()  # nothing drawn: no return anywhere
+    with MultiCameraRenderer(model, ["down"], 32, 32, site_groups=(0,)) as renderer:
+        depth = renderer.render(data)["down"].depth
+    assert depth[depth > 0].min() == pytest.approx(0.9, abs=3e-3)  # the sphere's top, 0.9 m away
