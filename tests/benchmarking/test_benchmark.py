@@ -190,11 +190,11 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
 
     markdown = results_md.read_text()
     assert "CI-budget smoke run" in markdown
-    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM)")
+    (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")
     (diffusion,) = table_rows(markdown, "Diffusion Policy")
     for row in (cfm, diffusion):
         assert 0.0 <= float(row[1]) <= 100.0  # close_door, one seed: no spread
-    assert len(table_rows(markdown, "CFM success (%), ours")[0]) == 3  # k = 1, 2
+    assert len(table_rows(markdown, "CFM / clean chunk success (%), ours")[0]) == 3  # k = 1, 2
     for png in ("results_success.png", "results_k.png"):
         assert (results_md.parent / png).stat().st_size > 1000
     # Every method trained on the one recorded dataset, with its image for the diffusion policy.
