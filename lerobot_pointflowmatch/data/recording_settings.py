@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, draccus_value
 
 RECORDING_FILE = Path("meta") / "pfm_recording.json"
 
@@ -102,12 +102,6 @@ def read_recording_settings(root: str | Path) -> dict[str, Any] | None:
     return record
 
 
-def _flag_value(value: Any) -> str:
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(str(v) for v in value) + "]"
-    return str(value)
-
-
 def eval_env_flags(settings: dict[str, Any], images: bool = True) -> list[str]:
     """The ``lerobot-eval`` flags (``--env.type=panda_pointcloud``, ``--env.*``) of a recording's env.
 
@@ -130,7 +124,7 @@ def eval_env_flags(settings: dict[str, Any], images: bool = True) -> list[str]:
     image_cameras = s.pop("image_cameras")
     if images and image_cameras:
         flags += [
-            f"--env.image_cameras={_flag_value(image_cameras)}",
+            f"--env.image_cameras={draccus_value(image_cameras)}",
             f"--env.image_height={image_height}",
             f"--env.image_width={image_width}",
         ]

@@ -112,10 +112,11 @@ class CloudSettings:
     def cli_flags(self, prefix: str = "--env.cloud.") -> list[str]:
         """One ``<prefix><field>=<value>`` flag per field, in draccus' syntax (``null``, ``true``,
         ``[a,b]``): what rebuilds these settings from a LeRobot CLI."""
-        return [f"{prefix}{f.name}={_draccus_value(getattr(self, f.name))}" for f in dataclasses.fields(self)]
+        return [f"{prefix}{f.name}={draccus_value(getattr(self, f.name))}" for f in dataclasses.fields(self)]
 
 
-def _draccus_value(value: Any) -> str:
+def draccus_value(value: Any) -> str:
+    """A value as a draccus CLI flag takes it: ``null``, ``true``, ``[a,b]``."""
     if value is None:
         return "null"
     if isinstance(value, bool):
@@ -138,7 +139,7 @@ def add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
         common = {
             "dest": f"cloud_{f.name}",
             "default": argparse.SUPPRESS,
-            "help": f"default {_draccus_value(f.default)}",
+            "help": f"default {draccus_value(f.default)}",
         }
         if kind is bool:
             group.add_argument(*flags, action=argparse.BooleanOptionalAction, **common)

@@ -108,9 +108,8 @@ class PointFlowMatchModel(nn.Module):
             (B, horizon, A) normalized actions.
         """
         cond = self.condition(state, cloud)
-        return self.objective.sample(
-            self.velocity_net, cond, (self.config.horizon, self.config.layout.dim), num_steps, generator
-        )
+        shape = (self.config.horizon, self.objective.action_layout.dim)
+        return self.objective.sample(self.velocity_net, cond, shape, num_steps, generator)
 
 
 class PointFlowMatchPolicy(PreTrainedPolicy):
@@ -151,7 +150,7 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
         if ACTION not in batch:
             raise KeyError(f"Training batch has no '{ACTION}'; its keys are {sorted(batch)}.")
         actions = batch[ACTION]
-        expected = (state.shape[0], self.config.horizon, self.config.layout.dim)
+        expected = (state.shape[0], self.config.horizon, self.model.objective.action_layout.dim)
         if tuple(actions.shape) != expected:
             raise ValueError(
                 f"'{ACTION}' has shape {tuple(actions.shape)}, expected (B, horizon, A) = {expected}. "
