@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 
 import torch
-from bench_policy import median_seconds, pointflowmatch_case, preset
+from bench_policy import median_seconds, pointflowmatch_case, preset, train_step_of
 
 from lerobot_pointflowmatch.flows import objective_configs
 from lerobot_pointflowmatch.geometry import so3
@@ -39,15 +39,7 @@ def time_objective(kwargs: dict, args) -> tuple[float, float, list[float]]:
     """(trainable params in M, train step ms, select_action ms per k in ``args.k``)."""
     policy, batch, obs, config = pointflowmatch_case(kwargs, args.batch, args.points)
     batch["action"] = valid_actions(args.batch, config.horizon)
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
-
-    def train_step():
-        policy.train()
-        loss, _ = policy.forward(batch)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        policy.update()
+    train_step = train_step_of(policy, batch)
 
     def act():
         policy.reset()

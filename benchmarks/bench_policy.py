@@ -43,8 +43,8 @@ def median_seconds(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def time_policy(policy, batch: dict, obs: dict, repeats: int) -> tuple[float, float]:
-    """(train step seconds, select_action seconds)."""
+def train_step_of(policy, batch: dict):
+    """A function doing one AdamW step of ``policy`` on ``batch`` (and its EMA update, if any)."""
     optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
 
     def train_step():
@@ -55,6 +55,13 @@ def time_policy(policy, batch: dict, obs: dict, repeats: int) -> tuple[float, fl
         optimizer.step()
         if hasattr(policy, "update"):
             policy.update()
+
+    return train_step
+
+
+def time_policy(policy, batch: dict, obs: dict, repeats: int) -> tuple[float, float]:
+    """(train step seconds, select_action seconds)."""
+    train_step = train_step_of(policy, batch)
 
     def act():
         policy.eval()

@@ -131,3 +131,36 @@ def run_cli(
     )
     assert result.returncode == 0, f"{command[0]} failed:\n{result.stdout[-3000:]}\n{result.stderr[-6000:]}"
     return result
+
+
+def check_eval_info(
+    out: Path, n_episodes: int, frame_shape: tuple[int, int, int], min_frames: int = 2
+) -> None:
+    """lerobot-eval's ``out/eval_info.json``: ``n_episodes`` boolean successes, a rate, and
+    playable videos of at least ``min_frames`` ``frame_shape`` frames in which something moved."""
+    import json
+
+    import av
+
+    result = json.loads((out / "eval_info.json").read_text())
+    overall = result["overall"]
+    assert overall["n_episodes"] == n_episodes and 0.0 <= overall["pc_success"] <= 100.0
+    successes = result["per_task"][0]["metrics"]["successes"]
+    assert len(successes) == n_episodes and all(isinstance(s, bool) for s in successes)
+    assert overall["video_paths"] and all(Path(p).exists() for p in overall["video_paths"])
+    with av.open(overall["video_paths"][0]) as video:
+        frames = [frame.to_ndarray(format="rgb24") for frame in video.decode(video=0)]
+    assert len(frames) >= min_frames and frames[0].shape == frame_shape
+    assert not np.array_equal(frames[0], frames[-1])  # the arm moved
+
+
+def synthetic_train_flags(root: Path) -> list[str]:
+    """lerobot-train's flags for a tiny PointFlowMatch on the synthetic dataset at ``root``."""
+    return [
+        "--policy.type=pointflowmatch",
+        "--dataset.repo_id=local/pfm_synthetic_reach",
+        f"--dataset.root={root}",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--policy.horizon=8",
+    ]

@@ -2,17 +2,20 @@
 
 Every method trains on a task's one set of recorded demos with the same budget (demos,
 steps, batch, seeds) and is evaluated on the same episodes; a budget's fields are each
-overridable by a ``pfm-benchmark`` flag.
+overridable by a ``pfm-benchmark`` flag. A budget belongs to one suite
+(:mod:`~lerobot_pointflowmatch.envs.suites`): ``ci``, ``cpu``, ``cpu_long`` and ``paper`` are the
+Panda's; ``metaworld_ci``, ``metaworld`` and ``metaworld_paper`` Meta-World's (``pfm-benchmark
+--suite metaworld --budget ci`` finds ``metaworld_ci``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS as METAWORLD_TASKS
 from lerobot_pointflowmatch.flows import objective_configs
 
 TASK_ORDER = ("open_drawer", "unplug_charger", "close_door", "open_box")
-IMAGE_CAMERA = "front"  # the camera whose RGB image the image-based policy reads
 
 
 @dataclass(frozen=True)
@@ -23,7 +26,7 @@ class Method:
     objective: str | None = None  # PointFlowMatch's --policy.objective.type
     k_sweep: bool = False  # evaluate at every --ks too
     images: bool = False  # reads the RGB image instead of the cloud
-    chance: bool = False  # no policy: random actions (see random_action_success)
+    rollout: str | None = None  # no policy, no training: "random" actions (the chance level) or the "expert"
     prediction: str | None = None  # what the network predicts (--policy.objective.prediction_type)
 
     @property
@@ -78,7 +81,8 @@ METHODS: dict[str, Method] = {
         Method(
             "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
         ),
-        Method("random_actions", "Random actions (chance level, no training)", "none", chance=True),
+        Method("random_actions", "Random actions (chance level, no training)", "none", rollout="random"),
+        Method("expert", "Scripted expert (the demos' source, no training)", "none", rollout="expert"),
     )
 }
 
@@ -126,6 +130,13 @@ class Budget:
     diffusion_flags: tuple[str, ...] = ()
     # Flags of one objective only (--policy.objective.*), by objective name.
     objective_flags: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    suite: str = "panda"
+    methods: tuple[str, ...] | None = None  # the default --methods; None: every method
+    # DP3's statistic (the mean of the 5 best of its periodic evaluations during training): this
+    # many evenly spaced checkpoints of each PointFlowMatch training are evaluated on
+    # periodic_episodes episodes (DP3: 20), beside the final checkpoint's evaluation; 0: none.
+    periodic_evals: int = 0
+    periodic_episodes: int = 20
 
 
 BUDGETS: dict[str, Budget] = {
@@ -210,3 +221,90 @@ BUDGETS["cpu_long"] = replace(
     steps=1000,
     batch_size=32,
 )
+
+
+# Meta-World as DP3 runs it (Ze et al., 2024; shared/design/metaworld-facts.md): 10 demos, DP3's
+# cloud (corner2, 512 points), horizon 4 with 2 observations and 3 executed actions, 200-step
+# episodes. DP3 trains 3000 epochs at batch 128 on a GPU; these are the CPU's budgets.
+METAWORLD_POLICY_FLAGS = ("--policy.horizon=4", "--policy.n_obs_steps=2", "--policy.n_action_steps=3")
+# LeRobot's diffusion on the corner2 image with the same chunking, DP3's image baseline's; two
+# U-Net levels, since LeRobot asks the horizon to be a multiple of 2 ** len(down_dims).
+METAWORLD_DIFFUSION_FLAGS = (
+    "--policy.down_dims=[64,128]",
+    "--policy.horizon=4",
+    "--policy.n_obs_steps=2",
+    "--policy.n_action_steps=3",
+    "--policy.crop_shape=[84,84]",
+)
+BUDGETS["metaworld_ci"] = replace(
+    BUDGETS["ci"],
+    description="smoke test of the Meta-World pipeline: a few training steps, two evaluation episodes "
+    "of 10 steps; the success rates mean nothing",
+    suite="metaworld",
+    tasks=("drawer-open-v3",),
+    cameras=None,
+    pfm_flags=METAWORLD_POLICY_FLAGS,
+    diffusion_flags=tuple(f for f in METAWORLD_DIFFUSION_FLAGS if "crop_shape" not in f),  # 64 px images
+    periodic_evals=2,
+    periodic_episodes=1,
+)
+BUDGETS["metaworld"] = Budget(
+    description="DP3's 12 tasks on a 2-core CPU overnight: 10 demos, 512 points, 3 seeds, 50 "
+    "evaluation episodes, the small CPU networks",
+    suite="metaworld",
+    tasks=METAWORLD_TASKS,
+    seeds=(0, 1, 2),
+    num_episodes=10,
+    steps=2000,
+    batch_size=32,
+    eval_episodes=50,
+    ks=(1, 2, 4, 8, 16),
+    points=512,
+    cameras=None,
+    image_size=96,
+    episode_length=None,
+    num_workers=1,
+    latency_repeats=20,
+    pfm_flags=METAWORLD_POLICY_FLAGS,
+    diffusion_flags=METAWORLD_DIFFUSION_FLAGS,
+    methods=("pfm_cfm", "pfm_ddim", "random_actions", "expert"),
+    periodic_evals=8,
+    periodic_episodes=20,
+)
+BUDGETS["metaworld_paper"] = replace(
+    BUDGETS["metaworld"],
+    description="DP3's budget (batch 128 for about 3000 epochs of 10 demos) with PointFlowMatch's "
+    "paper preset; for GPUs (--device cuda)",
+    steps=30_000,
+    batch_size=128,
+    num_workers=8,
+    latency_repeats=50,
+    pfm_flags=(
+        *(f for f in PFM_PAPER_FLAGS if not f.startswith("--policy.horizon=")),
+        *METAWORLD_POLICY_FLAGS,
+    ),
+    objective_flags={"cfm": PAPER_FLOW_FLAGS, "cfm_so3": PAPER_FLOW_FLAGS},
+    diffusion_flags=(
+        "--policy.down_dims=[512,1024]",
+        "--policy.horizon=4",
+        "--policy.n_obs_steps=2",
+        "--policy.n_action_steps=3",
+        "--policy.crop_shape=[84,84]",
+    ),
+    methods=None,
+    periodic_evals=15,
+)
+DEFAULT_BUDGET = {"panda": "cpu_long", "metaworld": "metaworld"}
+DEFAULT_RESULTS = {"panda": "docs/RESULTS.md", "metaworld": "docs/RESULTS_metaworld.md"}
+
+
+def budget_name(suite: str, name: str | None) -> str:
+    """The budget ``--budget name`` means in ``suite`` (None: the suite's default; ``ci`` in
+    metaworld: ``metaworld_ci``); a ValueError names the suite's budgets."""
+    if name is None:
+        return DEFAULT_BUDGET[suite]
+    for candidate in (name, f"{suite}_{name}"):
+        if candidate in BUDGETS and BUDGETS[candidate].suite == suite:
+            return candidate
+    known = sorted(n for n, b in BUDGETS.items() if b.suite == suite)
+    raise ValueError(f"no budget {name!r} for the {suite} suite; its budgets are {known}.")

@@ -1,8 +1,8 @@
 """The runs behind ``pfm-benchmark`` (:mod:`lerobot_pointflowmatch.scripts.benchmark`): resolve a
 budget into settings, build each CLI command (pfm-record, lerobot-train, lerobot-eval), run and
 re-use them (:class:`Benchmark`), time one policy call (:func:`measure_latency`) and run the
-chance level (:func:`random_action_success`). The methods and budgets are in
-:mod:`~lerobot_pointflowmatch.benchmarking.budgets`, the report in
+chance level and the expert (:func:`rollout_success`), on the budget's suite's tasks. The
+methods and budgets are in :mod:`~lerobot_pointflowmatch.benchmarking.budgets`, the report in
 :mod:`~lerobot_pointflowmatch.benchmarking.report`.
 """
 
@@ -23,12 +23,7 @@ from datetime import datetime
 from pathlib import Path
 
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.benchmarking.budgets import (
-    BUDGETS,
-    IMAGE_CAMERA,
-    METHODS,
-    Method,
-)
+from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, Method, budget_name
 from lerobot_pointflowmatch.cli import (
     EVAL_SEED,
     cli_env,
@@ -39,18 +34,27 @@ from lerobot_pointflowmatch.cli import (
     train_progress,
 )
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, cloud_argv
+from lerobot_pointflowmatch.envs.suites import get_suite
 
 LATENCY_FILE = "latency.json"
 
 
 def resolve_settings(args: argparse.Namespace) -> dict:
-    """The budget preset with the command line's overrides: everything a run depends on."""
-    budget = BUDGETS[args.budget]
+    """The budget preset with the command line's overrides: everything a run depends on.
+
+    Raises:
+        ValueError: a budget or a task the suite does not have.
+    """
+    suite = get_suite(args.suite)
+    name = budget_name(args.suite, args.budget)
+    budget = BUDGETS[name]
     pick = lambda value, default: default if value is None else value  # noqa: E731
+    tasks = [suite.check_task(t) for t in pick(args.tasks, budget.tasks)]
     settings = {
-        "budget": args.budget,
-        "tasks": list(pick(args.tasks, budget.tasks)),
-        "methods": list(pick(args.methods, METHODS)),
+        "suite": args.suite,
+        "budget": name,
+        "tasks": tasks,
+        "methods": suite_methods(suite, args.methods, budget.methods),
         "seeds": list(pick(args.seeds, budget.seeds)),
         "num_episodes": pick(args.num_episodes, budget.num_episodes),
         "steps": pick(args.steps, budget.steps),
@@ -59,7 +63,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "ks": list(pick(args.ks, budget.ks)),
         "points": pick(args.points, budget.points),
         "cameras": list(budget.cameras) if budget.cameras else None,
-        "image_camera": IMAGE_CAMERA,
+        "image_camera": suite.image_camera,
         "image_size": budget.image_size,
         "episode_length": pick(args.episode_length, budget.episode_length),
         "num_workers": pick(args.num_workers, budget.num_workers),
@@ -69,10 +73,35 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "pfm_flags": list(budget.pfm_flags),
         "objective_flags": {name: list(flags) for name, flags in budget.objective_flags.items()},
         "diffusion_flags": list(budget.diffusion_flags),
+        "periodic_evals": pick(getattr(args, "periodic_evals", None), budget.periodic_evals),
+        "periodic_episodes": pick(getattr(args, "periodic_episodes", None), budget.periodic_episodes),
         "eval_seed": EVAL_SEED,
         "trainings_from": str(args.trainings_from) if args.trainings_from else None,
     }
     return settings
+
+
+def suite_methods(suite, asked: list[str] | None, budget_methods: tuple[str, ...] | None) -> list[str]:
+    """The methods of a run: those asked for (each must apply to the suite's actions), else the
+    budget's, else every method whose objective can flow the suite's action layout (the layout
+    its action names declare: no cfm_so3 on Meta-World's 4-D actions)."""
+    from lerobot_pointflowmatch.flows import objective_configs
+    from lerobot_pointflowmatch.geometry.layout import ActionLayout
+
+    layout = ActionLayout.from_names(suite.action_names)
+
+    def problems(name: str) -> list[str]:
+        objective = METHODS[name].objective
+        return objective_configs()[objective]().layout_problems(layout) if objective else []
+
+    if asked is not None:
+        for name in asked:
+            if problems(name):
+                raise ValueError(
+                    f"method {name} does not apply to the {suite.name} suite: {problems(name)[0]}"
+                )
+        return list(asked)
+    return [name for name in (budget_methods or METHODS) if not problems(name)]
 
 
 # The settings a finished sub-run depends on: a resumed benchmark must keep them.
@@ -86,10 +115,19 @@ TRAINING_FINGERPRINT = (
     "pfm_flags",
     "objective_flags",
     "diffusion_flags",
+    "suite",
+    "periodic_evals",
 )
 # What a manifest written before a setting existed stands for.
-SETTING_DEFAULTS = {"objective_flags": {}}
-FINGERPRINT = (*TRAINING_FINGERPRINT, "eval_episodes", "episode_length", "eval_seed", "trainings_from")
+SETTING_DEFAULTS = {"objective_flags": {}, "suite": "panda", "periodic_evals": 0, "periodic_episodes": 20}
+FINGERPRINT = (
+    *TRAINING_FINGERPRINT,
+    "eval_episodes",
+    "episode_length",
+    "eval_seed",
+    "trainings_from",
+    "periodic_episodes",
+)
 
 
 def budget_changes(manifest: Path, settings: dict, keys: tuple[str, ...]) -> str | None:
@@ -115,16 +153,22 @@ def check_trainings_from(settings: dict) -> None:
 
 
 # ----------------------------------------------------------------------------- commands
+def suite_of(settings: dict):
+    return get_suite(settings.get("suite", "panda"))
+
+
 def budget_cloud(settings: dict) -> CloudSettings:
-    """How the budget's demos make their clouds (its points and cameras; the rest the defaults)."""
+    """How the budget's demos make their clouds (its points and cameras; the rest the suite's
+    defaults)."""
     cameras = {"cameras": tuple(settings["cameras"])} if settings["cameras"] else {}
-    return CloudSettings(num_points=settings["points"], **cameras)
+    return suite_of(settings).cloud_type(num_points=settings["points"], **cameras)
 
 
 def record_command(settings: dict, task: str, data_dir: Path) -> list[str]:
     size = str(settings["image_size"])
     return [
         console_script("pfm-record"),
+        "--suite", suite_of(settings).name,
         "--task", task,
         "--num-episodes", str(settings["num_episodes"]),
         "--root", str(data_dir),
@@ -144,6 +188,9 @@ def train_command(
     settings: dict, method: Method, task: str, seed: int, data_dir: Path, out: Path
 ) -> list[str]:
     steps = settings["steps"]
+    # With periodic evaluations (DP3's statistic) a PointFlowMatch training keeps a checkpoint
+    # every steps / periodic_evals steps (see periodic_steps); otherwise only the last.
+    save_freq = periodic_steps(settings, method)[0] if periodic_steps(settings, method) else steps
     if method.policy_type == "pointflowmatch":
         policy = [
             "--policy.type=pointflowmatch",
@@ -163,13 +210,22 @@ def train_command(
         "--policy.push_to_hub=false",
         f"--steps={steps}",
         f"--batch_size={settings['batch_size']}",
-        f"--save_freq={steps}",
+        f"--save_freq={save_freq}",
         f"--log_freq={max(1, steps // 10)}",
         f"--num_workers={settings['num_workers']}",
         f"--seed={seed}",
         *compat.train_cli_flags(),
         f"--output_dir={out}",
     ]
+
+
+def periodic_steps(settings: dict, method: Method) -> list[int]:
+    """The training steps whose checkpoints make DP3's statistic (none for other methods)."""
+    n = settings.get("periodic_evals", 0)
+    if not n or method.policy_type != "pointflowmatch":
+        return []
+    every = max(1, settings["steps"] // n)
+    return [every * i for i in range(1, n + 1) if every * i <= settings["steps"]]
 
 
 def budget_recording(settings: dict, task: str) -> dict:
@@ -182,13 +238,13 @@ def budget_recording(settings: dict, task: str) -> dict:
         "image_cameras": (settings["image_camera"],),
         "image_size": (size, size),
     }
-    return resolve_env_settings(task, env)
+    return resolve_env_settings(task, env, suite_of(settings).name)
 
 
 def evaluation_env(recording: dict, images: bool) -> dict:
-    """``make_panda_env`` arguments rebuilding a recording's env (``images``: with its RGB images),
-    its cloud where this LeRobot line's ``preprocess_observation`` passes it on."""
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in recording.items()}
+    """The suite's ``make_env`` arguments rebuilding a recording's env (``images``: with its RGB
+    images), its cloud where this LeRobot line's ``preprocess_observation`` passes it on."""
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in recording.items() if k != "suite"}
     kwargs["cloud_key"] = compat.ENV_CLOUD_KEY
     if not images:
         kwargs["image_cameras"] = ()
@@ -196,9 +252,16 @@ def evaluation_env(recording: dict, images: bool) -> dict:
 
 
 def eval_command(
-    settings: dict, method: Method, recording: dict, checkpoint: Path, out: Path, k: int | None
+    settings: dict,
+    method: Method,
+    recording: dict,
+    checkpoint: Path,
+    out: Path,
+    k: int | None,
+    episodes: int | None = None,
 ) -> list[str]:
-    """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were."""
+    """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were;
+    ``episodes``: other than the budget's ``eval_episodes`` (the periodic evaluations')."""
     from lerobot_pointflowmatch.data.recording_settings import eval_env_flags
 
     length = settings["episode_length"]
@@ -209,7 +272,7 @@ def eval_command(
         *([f"--policy.num_inference_steps={k}"] if k is not None else []),
         *eval_env_flags(recording, images=method.images),
         *([f"--env.episode_length={length}"] if length else []),
-        f"--eval.n_episodes={settings['eval_episodes']}",
+        f"--eval.n_episodes={episodes or settings['eval_episodes']}",
         "--eval.batch_size=1",
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
@@ -239,7 +302,6 @@ def measure_latency(
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
     import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the env)
-    from lerobot_pointflowmatch.envs.registration import make_panda_env
 
     threads = torch.get_num_threads()
     torch.set_num_threads(settings["threads"])
@@ -254,7 +316,7 @@ def measure_latency(
             pretrained_path=str(checkpoint),
             preprocessor_overrides={"device_processor": {"device": settings["device"]}},
         )
-        env = make_panda_env(**evaluation_env(recording, images))
+        env = get_suite(recording.get("suite", "panda")).make_env(**evaluation_env(recording, images))
         try:
             obs, _ = env.reset(seed=settings["eval_seed"])
             description = env.unwrapped.task_description
@@ -291,38 +353,35 @@ def measure_latency(
     }
 
 
-# ----------------------------------------------------------------------------- chance level
-def random_action_success(settings: dict, recording: dict, data_dir: Path, seed: int) -> dict:
-    """Chance level: lerobot-eval's episodes driven by a new random action every tick.
+# ----------------------------------------------------------------------------- chance level, expert
+def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, rollout: str) -> dict:
+    """The evaluation episodes driven without a policy: ``random`` actions (the chance level) or
+    the task's scripted ``expert`` (the demos' source, on episodes the demos never saw).
 
-    Episode i starts from ``reset(seed=eval_seed + i)``, as in lerobot-eval. Each tick's action
-    takes xyz uniformly from the box the demos' actions span, a uniformly random rotation
-    and a random gripper opening; the episode succeeds if the task's success rule holds
-    at any tick within the time limit (lerobot-eval counts success the same way). Only the
-    physics runs: nothing is rendered after the reset.
+    Episode i starts from ``reset(seed=eval_seed + i)``, as in lerobot-eval, and succeeds if the
+    task's success rule holds at any tick within the time limit (lerobot-eval counts success the
+    same way). A random action is new every tick (the suite's :meth:`~Suite.random_action`: for
+    the Panda, xyz uniform in the box the demos' actions span, a uniformly random rotation and
+    opening; for Meta-World, uniform in its action box), from a generator seeded with ``seed``.
+    Only the physics runs: nothing is rendered after the reset.
     """
     import numpy as np
 
-    from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
-    from lerobot_pointflowmatch.envs.registration import make_panda_env
-
+    suite = get_suite(recording.get("suite", "panda"))
     stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
     low, high = np.asarray(stats["min"], dtype=np.float64), np.asarray(stats["max"], dtype=np.float64)
-    env = make_panda_env(**evaluation_env(recording, images=False))
+    env = suite.make_env(**evaluation_env(recording, images=False))
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     try:
-        sim = env.unwrapped.sim
-        limit = settings["episode_length"] or sim.task.info.max_episode_steps
+        inner = env.unwrapped
+        limit = settings["episode_length"] or inner.episode_steps
         successes = 0
         for episode in range(settings["eval_episodes"]):
             env.reset(seed=settings["eval_seed"] + episode)
             for _ in range(limit):
-                action = rng.uniform(low, high)
-                action[3:9] = matrix_to_rot6d(random_rotation(rng))
-                action[9] = rng.uniform()
-                sim.step(action)
-                if sim.is_success():
+                action = suite.random_action(rng, low, high) if rollout == "random" else inner.expert_action()
+                if inner.advance(action):
                     successes += 1
                     break
     finally:
@@ -415,7 +474,7 @@ class Benchmark:
             if not done.exists():
                 step(
                     f"{task}: recording {self.settings['num_episodes']} expert demos "
-                    f"(+ the {IMAGE_CAMERA} image)"
+                    f"(+ the {self.settings['image_camera']} image)"
                 )
             else:
                 step(f"{task}: re-using the demos at {data_dir}")
@@ -463,8 +522,8 @@ class Benchmark:
         entry = (
             self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
         )
-        if method.chance:
-            self.run_chance(task, seed, data_dir, sub, entry)
+        if method.rollout:
+            self.run_rollout(task, method, seed, data_dir, sub, entry)
             return
         trained = self.trainings_dir / task / method.name / f"seed{seed}"
         train_dir = trained / "train"
@@ -492,61 +551,91 @@ class Benchmark:
         if seconds is None:
             return
         entry["train_seconds"] = seconds
-        ks = [None] + (settings["ks"] if method.k_sweep else [])
-        for k in ks:
-            name = "eval" if k is None else f"eval_k{k}"
-            eval_dir = sub / name
-            info_path = eval_dir / "eval_info.json"
-            if eval_dir.exists() and not info_path.exists() and not self.report_only:
-                move_aside(eval_dir)
-            label = "default k" if k is None else f"k = {k}"
-            if info_path.exists():
-                doing = "re-using"
-            else:
-                doing = "not evaluated (--report-only)" if self.report_only else "evaluating"
-            step(
-                f"{where}: {doing} ({label}, "
-                f"{settings['eval_episodes']} episodes; log {sub / (name + '.log')})"
-            )
-            command = eval_command(settings, method, recording, checkpoint, eval_dir, k)
-            seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
-            if seconds is None:
+        for k in [None] + (settings["ks"] if method.k_sweep else []):
+            result = self.evaluate(where, sub, method, recording, checkpoint, k)
+            if result is None:
                 continue
-            overall = json.loads(info_path.read_text())["overall"]
+            if k is None:
+                entry["main"] = result
+            else:
+                entry.setdefault("k", {})[str(k)] = result
+            self.save()
+        # DP3's statistic: the checkpoints kept along the training, each on its own few episodes.
+        for at in periodic_steps(settings, method):
+            saved = train_dir / "checkpoints" / f"{at:06d}" / "pretrained_model"
+            result = self.evaluate(
+                where, sub, method, recording, saved, None, name=f"periodic_{at:06d}",
+                episodes=settings["periodic_episodes"],
+            )  # fmt: skip
+            if result is not None:
+                entry.setdefault("periodic", {})[str(at)] = result
+                self.save()
+
+    def evaluate(
+        self,
+        where: str,
+        sub: Path,
+        method: Method,
+        recording: dict,
+        checkpoint: Path,
+        k: int | None,
+        name: str | None = None,
+        episodes: int | None = None,
+    ) -> dict | None:
+        """lerobot-eval of ``checkpoint`` at ``k`` (None: its own) into ``sub / name``, re-used when
+        done; with the budget's episodes the policy call is timed too. None: not run or failed."""
+        settings = self.settings
+        name = name or ("eval" if k is None else f"eval_k{k}")
+        eval_dir = sub / name
+        info_path = eval_dir / "eval_info.json"
+        if eval_dir.exists() and not info_path.exists() and not self.report_only:
+            move_aside(eval_dir)
+        label = ("default k" if k is None else f"k = {k}") + (
+            f", {name}" if name.startswith("periodic") else ""
+        )
+        if info_path.exists():
+            doing = "re-using"
+        else:
+            doing = "not evaluated (--report-only)" if self.report_only else "evaluating"
+        n_episodes = episodes or settings["eval_episodes"]
+        step(f"{where}: {doing} ({label}, {n_episodes} episodes; log {sub / (name + '.log')})")
+        command = eval_command(settings, method, recording, checkpoint, eval_dir, k, episodes)
+        seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
+        if seconds is None:
+            return None
+        overall = json.loads(info_path.read_text())["overall"]
+        result = {
+            "success": overall["pc_success"],
+            "n_episodes": overall["n_episodes"],
+            "avg_sum_reward": overall.get("avg_sum_reward"),
+            "eval_seconds": seconds,
+        }
+        if episodes is None:
             latency_path = eval_dir / LATENCY_FILE
             if not latency_path.exists():
                 latency = measure_latency(
                     checkpoint, settings, recording, method.images, k, settings["latency_repeats"]
                 )
                 latency_path.write_text(json.dumps(latency, indent=1))
-            latency = json.loads(latency_path.read_text())
-            result = {
-                "success": overall["pc_success"],
-                "n_episodes": overall["n_episodes"],
-                "avg_sum_reward": overall.get("avg_sum_reward"),
-                "eval_seconds": seconds,
-                **latency,
-            }
-            step(
-                f"    {where} ({label}): success {result['success']:.0f}% of {result['n_episodes']}, "
-                f"{result['latency_ms']:.1f} ms per policy call"
-            )
-            if k is None:
-                entry["main"] = result
-            else:
-                entry.setdefault("k", {})[str(k)] = result
-            self.save()
+            result |= json.loads(latency_path.read_text())
+        step(
+            f"    {where} ({label}): success {result['success']:.0f}% of {result['n_episodes']}"
+            + (f", {result['latency_ms']:.1f} ms per policy call" if "latency_ms" in result else "")
+        )
+        return result
 
-    def run_chance(self, task: str, seed: int, data_dir: Path, sub: Path, entry: dict) -> None:
-        path = sub / "random_actions.json"
-        where = f"{task} / random actions / seed {seed}"
+    def run_rollout(
+        self, task: str, method: Method, seed: int, data_dir: Path, sub: Path, entry: dict
+    ) -> None:
+        path = sub / f"{method.name}.json"
+        where = f"{task} / {method.name} / seed {seed}"
         if not path.exists():
             if self.report_only:
                 self.missing.append(str(path))
                 return
-            step(f"{where}: {self.settings['eval_episodes']} episodes of random actions (chance level)")
-            chance = random_action_success(self.settings, self.recordings[task], data_dir, seed)
-            path.write_text(json.dumps(chance, indent=1))
+            step(f"{where}: {self.settings['eval_episodes']} episodes, {method.label}")
+            result = rollout_success(self.settings, self.recordings[task], data_dir, seed, method.rollout)
+            path.write_text(json.dumps(result, indent=1))
         entry["main"] = json.loads(path.read_text())
         step(f"    {where}: success {entry['main']['success']:.0f}% of {entry['main']['n_episodes']}")
         self.save()

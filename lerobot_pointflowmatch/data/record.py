@@ -1,11 +1,14 @@
-"""Record scripted-expert demos of a Panda task as a LeRobotDataset v3.
+"""Record scripted-expert demos of a simulated task (a Panda task or a Meta-World one) as a
+LeRobotDataset v3.
 
 The demos are rolled out in the same environment (same cameras, crop and sampling) the
 policy is evaluated in, so the training clouds and the evaluation clouds come from one code
-path. Each frame stores ``observation.state`` (the measured 10-D end-effector state),
-``observation.pointcloud`` (N, 3 or 6), ``action`` (the expert's 10-D target for that tick)
-and, with ``image_cameras``, ``observation.images.<camera>`` RGB images. Only successful
-episodes are kept. ``meta/pfm_recording.json`` records the environment's settings (see
+path. Each frame stores ``observation.state`` (the env's ``agent_pos``: the Panda's 10-D end
+effector, Meta-World's 9-D DP3 state), ``observation.pointcloud`` (N, 3 or 6), ``action``
+(the expert's action for that tick: a 10-D pose target, a 4-D Meta-World command) and, with
+``image_cameras``, ``observation.images.<camera>`` RGB images, each named by the suite
+(:mod:`~lerobot_pointflowmatch.envs.suites`). Only successful episodes are kept.
+``meta/pfm_recording.json`` records the environment's settings (see
 :mod:`~lerobot_pointflowmatch.data.recording_settings`).
 """
 
@@ -21,6 +24,7 @@ import torch
 
 from lerobot_pointflowmatch.data.recording_settings import resolve_env_settings, write_recording_settings
 from lerobot_pointflowmatch.data.synthetic import dataset_features
+from lerobot_pointflowmatch.envs.suites import get_suite
 
 
 @dataclass
@@ -56,6 +60,7 @@ def record_dataset(
     max_attempts: int | None = None,
     overwrite: bool = False,
     progress: bool = True,
+    suite: str = "panda",
 ) -> RecordSummary:
     """Roll the task's expert out and write the successful episodes.
 
@@ -64,17 +69,16 @@ def record_dataset(
 
     Args:
         root: the dataset folder; must not exist unless ``overwrite``.
-        task: a task name (``open_drawer``, ...).
+        task: a task of ``suite`` (``open_drawer``, ``drawer-open``, ...).
         num_episodes: successful episodes to keep.
         repo_id: the dataset's id (default ``local/pfm_<task>``).
-        env_kwargs: :class:`PandaPointCloudEnv` arguments (cameras, num_points, image_cameras, ...).
+        env_kwargs: arguments of the suite's env (``cloud``, ``image_cameras``, ``image_size``, ...).
+        suite: ``panda`` or ``metaworld`` (:data:`~lerobot_pointflowmatch.envs.suites.SUITES`).
     Returns:
         A :class:`RecordSummary`.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
-
-    from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
 
     root = Path(root)
     if num_episodes < 1:
@@ -83,14 +87,20 @@ def record_dataset(
         if not overwrite:
             raise FileExistsError(f"{root} already exists; pass overwrite=True (--overwrite) to replace it.")
         shutil.rmtree(root)
-    settings = resolve_env_settings(task, env_kwargs)
-    env = PandaPointCloudEnv(task, **(env_kwargs or {}))
-    features = dataset_features(env.num_points, point_dim=6 if env.use_color else 3)
-    height, width = _image_size(env)
+    the_suite = get_suite(suite)
+    settings = resolve_env_settings(task, env_kwargs, suite)  # also checks the task's name
+    task = settings["task"]
+    env = the_suite.env_class()(task, **(env_kwargs or {}))
+    features = dataset_features(
+        env.cloud.num_points,
+        point_dim=6 if env.cloud.use_color else 3,
+        state_names=the_suite.state_names,
+        action_names=the_suite.action_names,
+    )
     for camera in env.image_cameras:
         features[f"observation.images.{camera}"] = {
             "dtype": "image",
-            "shape": (height, width, 3),
+            "shape": env.observation_space["pixels"][camera].shape,
             "names": ["height", "width", "channels"],
         }
     start = time.perf_counter()
@@ -137,24 +147,17 @@ def record_dataset(
     )
 
 
-def _image_size(env) -> tuple[int, int]:
-    if not env.image_cameras:
-        return 0, 0
-    return env.observation_space["pixels"][env.image_cameras[0]].shape[:2]
-
-
 def rollout_expert(env, seed: int) -> tuple[list[dict[str, np.ndarray]], bool]:
-    """One expert episode in ``env`` (a :class:`PandaPointCloudEnv`) from ``reset(seed=seed)``.
+    """One expert episode in ``env`` (a suite's env) from ``reset(seed=seed)``, at most its
+    ``episode_steps`` ticks, ended by its first success.
 
     Returns:
         The frames (state, cloud, action and images of every tick) and whether it succeeded.
     """
     obs, _ = env.reset(seed=seed)
-    sim = env.sim
-    expert = sim.task.make_expert(sim.model, sim.data, sim.handles)
     frames = []
-    for _ in range(sim.task.info.max_episode_steps):
-        action = expert.act(sim.handles.tcp_pose(sim.data)[0])
+    for _ in range(env.episode_steps):
+        action = env.expert_action()  # stepped as it is: the float32 copy is only what is stored
         frame = {
             "observation.state": obs["agent_pos"],
             "observation.pointcloud": obs[env.cloud_key],

@@ -1,12 +1,13 @@
 """How a recorded dataset's clouds were made, saved beside it so evaluation can make them alike.
 
-``pfm-record`` writes ``meta/pfm_recording.json``: the task, the seed and every
-:class:`~lerobot_pointflowmatch.envs.panda_env.PandaPointCloudEnv` setting that shapes an
+``pfm-record`` writes ``meta/pfm_recording.json``: the suite, the task, the seed and every
+setting of the suite's env (:mod:`~lerobot_pointflowmatch.envs.suites`) that shapes an
 observation: how the clouds are made (``cloud``, a
-:class:`~lerobot_pointflowmatch.envs.cloud_settings.CloudSettings`), the RGB images and the
-control rate. :func:`eval_env_flags` turns it into the ``lerobot-eval --env.*`` flags that rebuild
-that environment. Why: a cloud made differently at evaluation time (the table kept, other
-cameras, a voxel grid) is a distribution shift no policy reports; it just fails.
+:class:`~lerobot_pointflowmatch.envs.cloud_settings.CloudSettings`), the RGB images, the
+Panda's control rate, Meta-World's camera position and crop. :func:`eval_env_flags` turns it
+into the ``lerobot-eval --env.*`` flags that rebuild that environment. Why: a cloud made
+differently at evaluation time (the table kept, other cameras, a voxel grid) is a distribution
+shift no policy reports; it just fails.
 """
 
 from __future__ import annotations
@@ -17,45 +18,40 @@ import json
 from pathlib import Path
 from typing import Any
 
-from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, draccus_value
+from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
+from lerobot_pointflowmatch.envs.suites import get_suite, jsonable
 
 RECORDING_FILE = Path("meta") / "pfm_recording.json"
 
-# PandaPointCloudEnv arguments that do not change how the policy's inputs are made (where the
-# cloud is put, and the video frames, are for LeRobot's evaluation, not for the policy).
-_NOT_OBSERVATION = (
-    "render_mode",
-    "scene_config",
-    "cloud_key",
-    "video_camera",
-    "video_size",
-    "video_in_observation",
-)
 
-
-def resolve_env_settings(task: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every observation-shaping argument of ``PandaPointCloudEnv(task, **env_kwargs)``, defaults
-    filled, with the cloud settings as ``cloud`` (:meth:`CloudSettings.to_dict`).
+def resolve_env_settings(
+    task: str, env_kwargs: dict[str, Any] | None = None, suite: str = "panda"
+) -> dict[str, Any]:
+    """Every observation-shaping argument of the suite's env made as ``Env(task, **env_kwargs)``,
+    defaults filled: ``suite``, ``task``, the cloud settings as ``cloud``
+    (:meth:`CloudSettings.to_dict`, with the suite's defaults) and the rest
+    (:attr:`Suite.not_observation` left out).
 
     Tuples become lists, so the result is what JSON gives back.
     """
-    from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
-
+    the_suite = get_suite(suite)
+    task = the_suite.check_task(task)
     kwargs = dict(env_kwargs or {})
-    cloud_fields = {f.name for f in dataclasses.fields(CloudSettings)}
+    cloud_type = the_suite.cloud_type
+    cloud_fields = {f.name for f in dataclasses.fields(cloud_type)}
     overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in cloud_fields}
-    cloud = CloudSettings.of(kwargs.pop("cloud", None))
+    cloud = kwargs.pop("cloud", None)
+    cloud = cloud_type.from_dict(cloud.to_dict() if isinstance(cloud, CloudSettings) else dict(cloud or {}))
     if overrides:
-        cloud = CloudSettings.from_dict(cloud.to_dict() | overrides)
-    bound = inspect.signature(PandaPointCloudEnv).bind(task, **kwargs)
+        cloud = cloud_type.from_dict(cloud.to_dict() | overrides)
+    env_class = the_suite.env_class()
+    bound = inspect.signature(env_class).bind(task, **kwargs)
     bound.apply_defaults()
     if bound.arguments.get("cloud_fields"):  # a typo is not silently recorded
-        raise TypeError(f"PandaPointCloudEnv has no argument(s) {sorted(bound.arguments['cloud_fields'])}.")
-    settings = {
-        k: v for k, v in bound.arguments.items() if k not in (*_NOT_OBSERVATION, "cloud", "cloud_fields")
-    }
-    settings = {k: list(v) if isinstance(v, tuple) else v for k, v in settings.items()}
-    return {"task": settings.pop("task"), "cloud": cloud.to_dict(), **settings}
+        raise TypeError(f"{env_class.__name__} has no argument(s) {sorted(bound.arguments['cloud_fields'])}.")
+    settings = {k: v for k, v in bound.arguments.items() if k not in the_suite.not_observation}
+    settings = {k: jsonable(v) for k, v in settings.items()}
+    return {"suite": suite, "task": settings.pop("task"), "cloud": cloud.to_dict(), **settings}
 
 
 # The cloud settings of files written before they had a type of their own (flat in ``env``).
@@ -65,13 +61,19 @@ _FLAT_CLOUD_KEYS = ("cameras", "num_points", "voxel_size", "table_clearance", "u
 def upgrade_env_settings(env: dict[str, Any]) -> dict[str, Any]:
     """A recording file's ``env`` entry in today's form: older files kept the cloud settings
     flat beside the others (and the depth size as ``camera_size``); they move into ``cloud``."""
+    env = dict(env)
+    env.setdefault("suite", "panda")  # files from before Meta-World are Panda recordings
     if "cloud" in env:
         return env
-    env = dict(env)
     cloud = {k: env.pop(k) for k in _FLAT_CLOUD_KEYS if k in env}
     if "camera_size" in env:
         cloud["camera_height"], cloud["camera_width"] = env.pop("camera_size")
-    return {"task": env.pop("task"), "cloud": CloudSettings.of(cloud).to_dict(), **env}
+    return {
+        "suite": env.pop("suite"),
+        "task": env.pop("task"),
+        "cloud": CloudSettings.of(cloud).to_dict(),
+        **env,
+    }
 
 
 def write_recording_settings(root: str | Path, settings: dict[str, Any], **extra: Any) -> Path:
@@ -103,31 +105,12 @@ def read_recording_settings(root: str | Path) -> dict[str, Any] | None:
 
 
 def eval_env_flags(settings: dict[str, Any], images: bool = True) -> list[str]:
-    """The ``lerobot-eval`` flags (``--env.type=panda_pointcloud``, ``--env.*``) of a recording's env.
+    """The ``lerobot-eval`` flags (``--env.type=<the suite's>``, ``--env.*``) of a recording's env.
 
     Args:
         settings: the ``env`` entry of :func:`read_recording_settings` (or :func:`resolve_env_settings`).
         images: also ask for the recorded RGB images (an image-based policy needs them; a
             point-cloud policy does not, and rendering them costs time).
     """
-    s = dict(upgrade_env_settings(settings))
-    control_hz = float(s.pop("control_hz"))
-    if not control_hz.is_integer():  # PandaPointCloudEnvConfig.fps is an int
-        raise ValueError(f"control_hz {control_hz} has no --env.fps equivalent (an integer).")
-    flags = [
-        "--env.type=panda_pointcloud",
-        f"--env.task={s.pop('task')}",
-        f"--env.fps={int(control_hz)}",
-        *CloudSettings.from_dict(s.pop("cloud")).cli_flags("--env.cloud."),
-    ]
-    image_height, image_width = s.pop("image_size")
-    image_cameras = s.pop("image_cameras")
-    if images and image_cameras:
-        flags += [
-            f"--env.image_cameras={draccus_value(image_cameras)}",
-            f"--env.image_height={image_height}",
-            f"--env.image_width={image_width}",
-        ]
-    if s:  # a new env argument nobody mapped: fail here rather than evaluate on a different cloud
-        raise ValueError(f"no --env.* flag for the recording setting(s) {sorted(s)}.")
-    return flags
+    settings = upgrade_env_settings(settings)
+    return get_suite(settings["suite"]).env_flags(settings, images=images)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_NAMES
+from lerobot_pointflowmatch.geometry.layout import EE_NAMES
 
 TASK = "reach the cube and close the gripper above it"
 FPS = 10
@@ -139,19 +139,24 @@ def synthetic_episode(seed: int, n_points: int, task: ReachTask = ReachTask()) -
     return {"observation.state": states, "observation.pointcloud": clouds, "action": actions}
 
 
-def dataset_features(n_points: int, point_dim: int = 3) -> dict[str, dict]:
-    """LeRobotDataset feature spec of the synthetic (and simulator) demos: 10-D state and
-    action, and an (n_points, point_dim) cloud (xyz, or xyz + rgb)."""
-    ee_names = list(EE_NAMES)
+def dataset_features(
+    n_points: int,
+    point_dim: int = 3,
+    state_names: tuple[str, ...] = EE_NAMES,
+    action_names: tuple[str, ...] = EE_NAMES,
+) -> dict[str, dict]:
+    """LeRobotDataset feature spec of the synthetic and simulator demos: the state and action
+    named component by component (default the 10-D end effector; the names declare the
+    action's layout to the policy), and an (n_points, point_dim) cloud (xyz, or xyz + rgb)."""
     channels = "xyz" if point_dim == 3 else "xyzrgb"
     return {
-        "observation.state": {"dtype": "float32", "shape": (EE_DIM,), "names": ee_names},
+        "observation.state": {"dtype": "float32", "shape": (len(state_names),), "names": list(state_names)},
         "observation.pointcloud": {
             "dtype": "float32",
             "shape": (n_points, point_dim),
             "names": ["points", channels],
         },
-        "action": {"dtype": "float32", "shape": (EE_DIM,), "names": ee_names},
+        "action": {"dtype": "float32", "shape": (len(action_names),), "names": list(action_names)},
     }
 
 

@@ -127,19 +127,27 @@ def draccus_value(value: Any) -> str:
 
 
 # ---------------------------------------------------------------------- argparse (pfm-record)
-def add_cloud_arguments(parser: argparse.ArgumentParser) -> None:
+def add_cloud_arguments(
+    parser: argparse.ArgumentParser, defaults: Mapping[str, type[CloudSettings]] | None = None
+) -> None:
     """One ``--<field-name>`` option per :class:`CloudSettings` field (``--num-points``, also
     ``--points``; ``--voxel-size none``; ``--use-color`` / ``--no-use-color``). Options not given
-    stay out of the namespace, so :func:`cloud_from_args` fills the type's own defaults."""
+    stay out of the namespace, so :func:`cloud_from_args` fills the type's own defaults.
+
+    Args:
+        defaults: {label: CloudSettings type} whose defaults the help lists (default: CloudSettings').
+    """
     group = parser.add_argument_group("how the clouds are made (CloudSettings)")
     hints = typing.get_type_hints(CloudSettings)
+    defaults = defaults or {"": CloudSettings}
     for f in dataclasses.fields(CloudSettings):
         flags = [f"--{f.name.replace('_', '-')}", *f.metadata.get("aliases", ())]
         kind, optional = _base_type(hints[f.name])
+        shown = {label: draccus_value(getattr(cls(), f.name)) for label, cls in defaults.items()}
         common = {
             "dest": f"cloud_{f.name}",
             "default": argparse.SUPPRESS,
-            "help": f"default {draccus_value(f.default)}",
+            "help": "default " + "; ".join(f"{label} {value}".strip() for label, value in shown.items()),
         }
         if kind is bool:
             group.add_argument(*flags, action=argparse.BooleanOptionalAction, **common)
@@ -164,16 +172,19 @@ def cloud_argv(cloud: CloudSettings) -> list[str]:
     return argv
 
 
-def cloud_from_args(args: argparse.Namespace, **overrides: Any) -> CloudSettings:
-    """The settings :func:`add_cloud_arguments`' options describe (unset options: the defaults;
-    ``overrides`` win over both)."""
+def cloud_from_args(
+    args: argparse.Namespace, settings_type: type[CloudSettings] = CloudSettings, **overrides: Any
+) -> CloudSettings:
+    """The settings :func:`add_cloud_arguments`' options describe (unset options: the defaults
+    of ``settings_type``, a CloudSettings subclass with a suite's defaults; ``overrides`` win
+    over both)."""
     values = vars(args)
     given = {
         f.name: values[f"cloud_{f.name}"]
-        for f in dataclasses.fields(CloudSettings)
+        for f in dataclasses.fields(settings_type)
         if f"cloud_{f.name}" in values
     }
-    return CloudSettings(**(given | overrides))
+    return settings_type(**(given | overrides))
 
 
 def _base_type(hint: Any) -> tuple[type, bool]:

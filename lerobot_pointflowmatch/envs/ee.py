@@ -8,11 +8,9 @@ Layout (world frame, metres), :data:`~lerobot_pointflowmatch.geometry.layout.EE_
   coordinates (the z axis, the approach direction, is their cross product);
 - ``[9]``    gripper open fraction in [0, 1]: 1 fully open (0.04 m per finger), 0 closed.
 
-The layout's indices come from :mod:`lerobot_pointflowmatch.geometry.layout`, its one home.
-The rotation maps here are numpy twins of :mod:`lerobot_pointflowmatch.geometry.rotations`
-(float64, for MuJoCo); the recorded demos depend on them bit for bit, which roma's float64
-Gram-Schmidt does not reproduce (it differs by up to 8e-15). They are batched over leading
-dimensions where noted.
+The layout's indices come from :mod:`lerobot_pointflowmatch.geometry.layout`, and the rotation
+maps (the numpy twins, float64, for MuJoCo) from :mod:`lerobot_pointflowmatch.geometry.rotations`:
+each has one home.
 """
 
 from __future__ import annotations
@@ -24,61 +22,7 @@ import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles
 from lerobot_pointflowmatch.geometry.layout import EE_DIM, EE_GRIPPER, EE_ROT6D, EE_XYZ
-
-
-def matrix_to_rot6d(rot: np.ndarray) -> np.ndarray:
-    """First two columns of rotation matrices, column-major.
-
-    Args:
-        rot: (..., 3, 3).
-    Returns:
-        (..., 6) ``(r11, r21, r31, r12, r22, r32)``.
-    """
-    rot = np.asarray(rot)
-    return np.swapaxes(rot[..., :, :2], -1, -2).reshape(*rot.shape[:-2], 6)
-
-
-def rot6d_to_matrix(rot6d: np.ndarray, eps: float = 1e-9) -> np.ndarray:
-    """Rotation matrices from (possibly non-orthonormal) rot6d vectors by Gram-Schmidt.
-
-    The first 3-vector is normalized (x axis), the second loses its component along the
-    first and is normalized (y axis), and z = x cross y (so det = +1).
-
-    Args:
-        rot6d: (..., 6).
-    Returns:
-        (..., 3, 3) with columns x, y, z.
-    Raises:
-        ValueError: non-finite input, or a vector too short / the two vectors parallel.
-    """
-    rot6d = np.asarray(rot6d, dtype=np.float64)
-    if not np.isfinite(rot6d).all():
-        raise ValueError("rot6d contains NaN or inf")
-    a1, a2 = rot6d[..., 0:3], rot6d[..., 3:6]
-    n1 = np.linalg.norm(a1, axis=-1, keepdims=True)
-    if (n1 < eps).any():
-        raise ValueError("rot6d: first column has (near) zero length")
-    b1 = a1 / n1
-    a2 = a2 - (b1 * a2).sum(-1, keepdims=True) * b1
-    n2 = np.linalg.norm(a2, axis=-1, keepdims=True)
-    if (n2 < eps).any():
-        raise ValueError("rot6d: second column is (nearly) parallel to the first or zero")
-    b2 = a2 / n2
-    b3 = np.cross(b1, b2)
-    return np.stack([b1, b2, b3], axis=-1)
-
-
-def orthonormalize_rot6d(rot6d: np.ndarray) -> np.ndarray:
-    """(..., 6) -> (..., 6) projected onto a valid rotation (Gram-Schmidt)."""
-    return matrix_to_rot6d(rot6d_to_matrix(rot6d))
-
-
-def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """(3, 3) rotation drawn uniformly from SO(3) (Haar measure: QR of a Gaussian matrix with the
-    signs of R's diagonal moved into Q, then a reflection flipped to a rotation)."""
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    return q if np.linalg.det(q) > 0 else -q
+from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d_np, rot6d_to_matrix_np
 
 
 def make_ee_vector(pos: np.ndarray, rot: np.ndarray, open_fraction: np.ndarray | float) -> np.ndarray:
@@ -92,7 +36,7 @@ def make_ee_vector(pos: np.ndarray, rot: np.ndarray, open_fraction: np.ndarray |
     """
     pos = np.asarray(pos, dtype=np.float64)
     grip = np.broadcast_to(np.asarray(open_fraction, dtype=np.float64), pos.shape[:-1])[..., None]
-    return np.concatenate([pos, matrix_to_rot6d(rot), grip], axis=-1)
+    return np.concatenate([pos, matrix_to_rot6d_np(rot), grip], axis=-1)
 
 
 def gripper_open_fraction(data: mujoco.MjData, handles: PandaHandles) -> float:
@@ -148,7 +92,7 @@ def decode_action(action: np.ndarray) -> EETarget:
     frac = float(np.clip(action[EE_GRIPPER][0], 0.0, 1.0))
     return EETarget(
         pos=action[EE_XYZ].copy(),
-        rot=rot6d_to_matrix(action[EE_ROT6D]),
+        rot=rot6d_to_matrix_np(action[EE_ROT6D]),
         open_fraction=frac,
         finger_opening=frac * FINGER_MAX,
     )

@@ -42,6 +42,7 @@ from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.panda import SceneConfig
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
 from lerobot_pointflowmatch.envs.sim import TaskSim
+from lerobot_pointflowmatch.envs.spaces import pointcloud_observation_space
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 from lerobot_pointflowmatch.geometry.layout import EE_DIM
 
@@ -139,24 +140,21 @@ class PandaPointCloudEnv(gym.Env):
         # gripper in [0, 1]; cloud points inside the crop box (colours in [0, 1]).
         ee_low = np.array([-REACH] * 3 + [-1.0] * 6 + [0.0], dtype=np.float32)
         ee_high = np.array([REACH] * 3 + [1.0] * 6 + [1.0], dtype=np.float32)
-        cloud_low, cloud_high = crop_low, crop_high
-        if use_color:
-            cloud_low, cloud_high = np.r_[cloud_low, 0, 0, 0], np.r_[cloud_high, 1, 1, 1]
-        observation = {
-            "agent_pos": spaces.Box(ee_low, ee_high, dtype=np.float32),
-            cloud_key: spaces.Box(
-                np.broadcast_to(cloud_low, (num_points, len(cloud_low))).astype(np.float32),
-                np.broadcast_to(cloud_high, (num_points, len(cloud_high))).astype(np.float32),
-                dtype=np.float32,
-            ),
+        sizes = {c: tuple(video_size) for c in self._video_cameras()} | {
+            c: tuple(image_size) for c in self.image_cameras
         }
-        pixels = {c: spaces.Box(0, 255, (*video_size, 3), np.uint8) for c in self._video_cameras()}
-        pixels |= {c: spaces.Box(0, 255, (*image_size, 3), np.uint8) for c in self.image_cameras}
-        if pixels:
-            observation["pixels"] = spaces.Dict(pixels)
-        self.observation_space = spaces.Dict(observation)
+        self.observation_space = pointcloud_observation_space(
+            spaces.Box(ee_low, ee_high, dtype=np.float32),
+            cloud_key,
+            num_points,
+            crop_low,
+            crop_high,
+            use_color,
+            sizes,
+        )
         self.action_space = spaces.Box(ee_low, ee_high, dtype=np.float32)
         self._torch_rng = torch.Generator()
+        self._expert = None
 
     # ------------------------------------------------------------------ gym API
 
@@ -165,6 +163,7 @@ class PandaPointCloudEnv(gym.Env):
         scene_seed = int(self.np_random.integers(2**31))
         self._torch_rng.manual_seed(int(self.np_random.integers(2**31)))
         self.sim.reset(scene_seed)
+        self._expert = None  # this episode's, made at its first expert_action()
         return self._observation(), {"is_success": False, "task": self.task_name}
 
     def step(self, action):
@@ -180,6 +179,26 @@ class PandaPointCloudEnv(gym.Env):
         self.sim.step(action)
         success = self.sim.is_success()
         return self._observation(), float(success), success, False, {"is_success": success}
+
+    def advance(self, action: np.ndarray) -> bool:
+        """Step the simulation by ``action`` (10,) without making an observation (no rendering:
+        the chance level and the expert's success rate need only the physics); returns whether
+        the task has succeeded."""
+        self.sim.step(np.asarray(action, dtype=np.float64).reshape(EE_DIM))
+        return self.sim.is_success()
+
+    def expert_action(self) -> np.ndarray:
+        """(10,) float32 the task's scripted expert's target for the current tick (the expert of
+        this episode, made at its first call after a reset)."""
+        sim = self.sim
+        if self._expert is None:
+            self._expert = sim.task.make_expert(sim.model, sim.data, sim.handles)
+        return self._expert.act(sim.handles.tcp_pose(sim.data)[0]).astype(np.float32)
+
+    @property
+    def episode_steps(self) -> int:
+        """The task's time limit in control ticks (the registered ids' default)."""
+        return self.sim.task.info.max_episode_steps
 
     def render(self):
         if self._video_renderer is None:

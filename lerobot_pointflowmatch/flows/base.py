@@ -3,7 +3,8 @@
 An objective is two classes in one module: a small dataclass of its settings, registered under
 its name (``@ObjectiveConfig.register_subclass("cfm")``: that is the registry entry, and
 ``--policy.objective.type=cfm`` picks it), and the :class:`FlowObjective` it builds, which
-turns clean action sequences into a regression loss and draws sequences from a trained network.
+turns clean action sequences into a regression loss and draws sequences from a trained network;
+``class EuclideanCFM(FlowObjective, config=CFMConfig)`` links the two.
 Objectives compose the pieces of :mod:`.paths` (how noise is carried to data) and
 :mod:`.solvers` (how a velocity field is integrated); they know nothing of the policy.
 """
@@ -12,13 +13,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import draccus
 import torch
 from torch import Tensor
 
-from lerobot_pointflowmatch.geometry.layout import ActionLayout
+from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ActionLayout
 
 
 class VelocityNet(Protocol):
@@ -68,13 +69,17 @@ class ObjectiveConfig(draccus.ChoiceRegistry, ABC):
         processor factory leaves them un-normalized."""
         return ()
 
-    @property
-    @abstractmethod
-    def objective_class(self) -> type[FlowObjective]:
-        """The objective these settings are for."""
+    # The objective these settings are for (a FlowObjective subclass), set by its class statement
+    # (FlowObjective's config=). Typed Any: in this class's namespace ``type`` is the property.
+    objective_class: ClassVar[Any] = None
 
     def build(self, layout: ActionLayout) -> FlowObjective:
         """The objective these settings describe, for actions of ``layout``."""
+        if self.objective_class is None:
+            raise TypeError(
+                f"objective '{self.type}' has no FlowObjective; declare one as "
+                f"class MyObjective(FlowObjective, config={type(self).__name__})."
+            )
         return self.objective_class(self, layout)
 
 
@@ -95,9 +100,12 @@ def unknown_choice(field: str, value: Any, allowed: tuple[str, ...]) -> list[str
 class FlowObjective(ABC):
     """A generative objective over action sequences of shape (B, H, D).
 
+    A subclass names its settings' class, ``class DDIM(FlowObjective, config=DDIMConfig)``, so
+    that ``DDIMConfig().build(layout)`` makes a DDIM and ``DDIM()`` takes DDIMConfig's defaults.
+
     Args:
-        config: its settings.
-        layout: the blocks of the D action dimensions.
+        config: its settings (None: the defaults of its config class).
+        layout: the blocks of the D action dimensions (default the 10-D end effector).
 
     Attributes:
         action_layout: ``layout``.
@@ -107,7 +115,16 @@ class FlowObjective(ABC):
             for each rot6d block).
     """
 
-    def __init__(self, config: ObjectiveConfig, layout: ActionLayout):
+    config_class: ClassVar[type[ObjectiveConfig]]
+
+    def __init_subclass__(cls, config: type[ObjectiveConfig] | None = None, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if config is not None:
+            cls.config_class = config
+            config.objective_class = cls
+
+    def __init__(self, config: ObjectiveConfig | None = None, layout: ActionLayout = EE_LAYOUT):
+        config = config if config is not None else self.config_class()
         check_config(config, layout)
         self.config = config
         self.action_layout = layout

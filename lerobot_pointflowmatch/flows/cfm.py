@@ -32,7 +32,6 @@ from lerobot_pointflowmatch.flows.base import (
 from lerobot_pointflowmatch.flows.paths import StraightPath
 from lerobot_pointflowmatch.flows.schedules import SCHEDULES, integration_times
 from lerobot_pointflowmatch.flows.solvers import euler
-from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ActionLayout
 
 PREDICTIONS = ("velocity", "sample")
 
@@ -63,10 +62,6 @@ class CFMConfig(ObjectiveConfig):
             *unknown_choice("integration_schedule", self.integration_schedule, SCHEDULES),
         ]
 
-    @property
-    def objective_class(self) -> type[EuclideanCFM]:
-        return EuclideanCFM
-
 
 def velocity_from_output(prediction_type: str, out: Tensor, z_t: Tensor, t: Tensor) -> Tensor:
     """The velocity a network output stands for: itself, or ``(z1_hat - z_t) / (1 - t)`` for a
@@ -86,13 +81,10 @@ def regression_target(prediction_type: str, z1: Tensor, velocity: Tensor) -> Ten
     return velocity if prediction_type == "velocity" else z1
 
 
-class EuclideanCFM(FlowObjective):
+class EuclideanCFM(FlowObjective, config=CFMConfig):
     """Straight-path CFM on the whole action (see the module docstring and :class:`CFMConfig`)."""
 
     path = StraightPath()
-
-    def __init__(self, config: CFMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
-        super().__init__(config if config is not None else CFMConfig(), layout)
 
     def times(self, num_steps: int) -> Tensor:
         """(k + 1,) the inference time grid."""

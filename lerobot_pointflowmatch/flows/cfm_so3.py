@@ -83,16 +83,12 @@ class SO3CFMConfig(CFMConfig):
     def raw_action_dims(self, layout: ActionLayout) -> tuple[slice, ...]:
         return layout.dims_of(ROT6D)
 
-    @property
-    def objective_class(self) -> type[SO3CFM]:
-        return SO3CFM
 
-
-class SO3CFM(EuclideanCFM):
+class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
     """Euclidean blocks on straight paths, each rot6d block on SO(3) geodesics (module docstring)."""
 
     def __init__(self, config: SO3CFMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
-        super().__init__(config if config is not None else SO3CFMConfig(), layout)
+        super().__init__(config, layout)
         self.rotation_path = SO3GeodesicPath(self.config.noise_scale)
         self.output_layout = ActionLayout.from_blocks(
             [

@@ -75,16 +75,12 @@ class DDIMConfig(ObjectiveConfig):
     def max_inference_steps(self) -> int:
         return self.train_steps  # one DDIM step per training timestep at most
 
-    @property
-    def objective_class(self) -> type[DDIM]:
-        return DDIM
 
-
-class DDIM(FlowObjective):
+class DDIM(FlowObjective, config=DDIMConfig):
     """DDPM training and DDIM sampling with diffusers' scheduler (:class:`DDIMConfig`)."""
 
     def __init__(self, config: DDIMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
-        super().__init__(config if config is not None else DDIMConfig(), layout)
+        super().__init__(config, layout)
         self.train_steps = self.config.train_steps
         self.scheduler = DDIMScheduler(
             num_train_timesteps=self.config.train_steps,

@@ -1,12 +1,20 @@
-"""Rotation representations of the action layouts' rot6d blocks (:mod:`.layout`).
+"""Rotation representations of the action layouts' rot6d blocks (:mod:`.layout`): every
+rotation map of the package.
 
 All functions are batched over any leading dimensions. The 6-D representation
 ("rot6d") is the first two columns of the rotation matrix, column-major:
 ``[R00, R10, R20, R01, R11, R21]`` (Zhou et al., 2019), as in the paper.
+
+The torch maps (the policy, the processor, the objectives) use roma. The ``*_np`` twins
+(float64 numpy, for the MuJoCo code: the simulator's state, its controller, the experts) are
+written out rather than wrapped around roma: the recorded demos depend on them bit for bit, and
+roma's float64 Gram-Schmidt differs from them by up to 8e-15, which the simulator's contacts
+turn into other trajectories (``tests/geometry/test_rotations.py`` holds the two together).
 """
 
 from __future__ import annotations
 
+import numpy as np
 import roma
 from torch import Tensor
 
@@ -43,3 +51,59 @@ def orthonormalize_rot6d(rot6d: Tensor) -> Tensor:
         (..., 6) whose two 3-vectors are unit length and orthogonal.
     """
     return matrix_to_rot6d(rot6d_to_matrix(rot6d))
+
+
+# ---------------------------------------------------------------------- numpy twins (MuJoCo code)
+def matrix_to_rot6d_np(rot: np.ndarray) -> np.ndarray:
+    """First two columns of rotation matrices, column-major.
+
+    Args:
+        rot: (..., 3, 3).
+    Returns:
+        (..., 6) ``(r11, r21, r31, r12, r22, r32)``.
+    """
+    rot = np.asarray(rot)
+    return np.swapaxes(rot[..., :, :2], -1, -2).reshape(*rot.shape[:-2], 6)
+
+
+def rot6d_to_matrix_np(rot6d: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+    """Rotation matrices from (possibly non-orthonormal) rot6d vectors by Gram-Schmidt.
+
+    The first 3-vector is normalized (x axis), the second loses its component along the
+    first and is normalized (y axis), and z = x cross y (so det = +1).
+
+    Args:
+        rot6d: (..., 6).
+    Returns:
+        (..., 3, 3) with columns x, y, z.
+    Raises:
+        ValueError: non-finite input, or a vector too short / the two vectors parallel.
+    """
+    rot6d = np.asarray(rot6d, dtype=np.float64)
+    if not np.isfinite(rot6d).all():
+        raise ValueError("rot6d contains NaN or inf")
+    a1, a2 = rot6d[..., 0:3], rot6d[..., 3:6]
+    n1 = np.linalg.norm(a1, axis=-1, keepdims=True)
+    if (n1 < eps).any():
+        raise ValueError("rot6d: first column has (near) zero length")
+    b1 = a1 / n1
+    a2 = a2 - (b1 * a2).sum(-1, keepdims=True) * b1
+    n2 = np.linalg.norm(a2, axis=-1, keepdims=True)
+    if (n2 < eps).any():
+        raise ValueError("rot6d: second column is (nearly) parallel to the first or zero")
+    b2 = a2 / n2
+    b3 = np.cross(b1, b2)
+    return np.stack([b1, b2, b3], axis=-1)
+
+
+def orthonormalize_rot6d_np(rot6d: np.ndarray) -> np.ndarray:
+    """(..., 6) -> (..., 6) projected onto a valid rotation (Gram-Schmidt)."""
+    return matrix_to_rot6d_np(rot6d_to_matrix_np(rot6d))
+
+
+def random_rotation_np(rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) rotation drawn uniformly from SO(3) (Haar measure: QR of a Gaussian matrix with the
+    signs of R's diagonal moved into Q, then a reflection flipped to a rotation)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q

@@ -13,6 +13,8 @@ budgets in ``budgets.py``, the report in ``report.py``.
 
     pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, an evening on 2 cores
     pfm-benchmark --budget ci                      # a smoke run (minutes)
+    pfm-benchmark --suite metaworld                # docs/RESULTS_metaworld.md: DP3's 12 tasks, a night
+    pfm-benchmark --suite metaworld --budget ci    # its smoke run
     pfm-benchmark --budget cpu --results docs/RESULTS_cpu.md   # a smaller budget: a few hours
     pfm-benchmark --resume --output-dir outputs/benchmark/<time>   # continue an interrupted run
 
@@ -28,7 +30,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, TASK_ORDER
+from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, DEFAULT_BUDGET, DEFAULT_RESULTS, METHODS
 from lerobot_pointflowmatch.benchmarking.report import write_report
 from lerobot_pointflowmatch.benchmarking.runner import (
     FINGERPRINT,
@@ -50,19 +52,26 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Budgets (each field overridable by its flag):\n"
         + "\n".join(
-            f"  {name}: {b.description}; {len(b.tasks)} task(s), seeds {list(b.seeds)}, "
+            f"  {name} ({b.suite}): {b.description}; {len(b.tasks)} task(s), seeds {list(b.seeds)}, "
             f"{b.num_episodes} demos, {b.steps} steps x batch {b.batch_size}, {b.eval_episodes} eval "
             f"episodes, {b.points} points"
             for name, b in BUDGETS.items()
         ),
     )
     parser.add_argument(
-        "--budget",
-        choices=sorted(BUDGETS),
-        default="cpu_long",
-        help="preset (default cpu_long, as docs/RESULTS.md)",
+        "--suite",
+        choices=sorted(DEFAULT_BUDGET),
+        default="panda",
+        help="the tasks' simulator (default panda)",
     )
-    parser.add_argument("--tasks", nargs="+", default=None, choices=TASK_ORDER)
+    parser.add_argument(
+        "--budget",
+        default=None,
+        help="preset of the suite (default: "
+        + ", ".join(f"{suite} {name}" for suite, name in DEFAULT_BUDGET.items())
+        + "); in metaworld, ci means metaworld_ci",
+    )
+    parser.add_argument("--tasks", nargs="+", default=None, help="a subset of the suite's tasks")
     parser.add_argument("--methods", nargs="+", default=None, choices=list(METHODS))
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds")
     parser.add_argument("--num-episodes", type=int, default=None, help="demos per task")
@@ -73,6 +82,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--ks", nargs="*", type=int, default=None, help="inference steps for CFM and DDIM (none: no k sweep)"
     )
     parser.add_argument("--points", type=int, default=None, help="points per cloud")
+    parser.add_argument(
+        "--periodic-evals",
+        type=int,
+        default=None,
+        help="checkpoints along each PointFlowMatch training evaluated for DP3's statistic (0: none)",
+    )
+    parser.add_argument(
+        "--periodic-episodes", type=int, default=None, help="episodes of each periodic evaluation"
+    )
     parser.add_argument("--episode-length", type=int, default=None, help="evaluation time limit (ticks)")
     parser.add_argument("--num-workers", type=int, default=None, help="lerobot-train data-loader workers")
     parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of every CLI")
@@ -80,7 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--output-dir", type=Path, default=None, help="runs; default outputs/benchmark/<time>"
     )
-    parser.add_argument("--results", type=Path, default=Path("docs/RESULTS.md"), help="the report to write")
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="the report to write (default "
+        + ", ".join(f"{suite} {path}" for suite, path in DEFAULT_RESULTS.items())
+        + ")",
+    )
     parser.add_argument(
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
     )
@@ -104,8 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    settings = resolve_settings(args)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        settings = resolve_settings(args)
+    except ValueError as error:  # a budget or task the suite does not have, named
+        parser.error(str(error))
+    args.results = args.results or Path(DEFAULT_RESULTS[args.suite])
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
     if args.report_only and not (args.resume and args.output_dir):
         raise SystemExit("--report-only needs --resume and the --output-dir of an existing run.")

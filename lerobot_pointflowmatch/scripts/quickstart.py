@@ -15,15 +15,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from lerobot_pointflowmatch.cli import (
-    EVAL_SEED,
-    cli_env,
-    console_script,
-    eval_progress,
-    run_streaming,
-    step,
-    train_progress,
-)
+from lerobot_pointflowmatch import cli
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,9 +66,9 @@ def main(argv: list[str] | None = None) -> None:
     run_dir.mkdir(parents=True)
     data_dir, train_dir, eval_dir = run_dir / "data", run_dir / "train", run_dir / "eval"
     total_start = time.perf_counter()
-    env = cli_env(args.train_threads)
+    env = cli.cli_env(args.train_threads)
 
-    step(
+    cli.step(
         f"1/3 recording {args.num_episodes} expert demos of {args.task} ({args.points} points) to {data_dir}"
     )
     import datasets
@@ -90,13 +82,13 @@ def main(argv: list[str] | None = None) -> None:
     summary = record_dataset(
         data_dir, args.task, args.num_episodes, repo_id, args.seed, {"num_points": args.points}
     )
-    step(f"    {summary}")
+    cli.step(f"    {summary}")
 
-    step(f"2/3 training with lerobot-train for {args.steps} steps (log: {run_dir / 'train.log'})")
+    cli.step(f"2/3 training with lerobot-train for {args.steps} steps (log: {run_dir / 'train.log'})")
     train_start = time.perf_counter()
-    run_streaming(
+    cli.run_streaming(
         [
-            console_script("lerobot-train"),
+            cli.console_script("lerobot-train"),
             "--policy.type=pointflowmatch",
             f"--dataset.repo_id={repo_id}",
             f"--dataset.root={data_dir}",
@@ -114,31 +106,31 @@ def main(argv: list[str] | None = None) -> None:
         ],
         run_dir / "train.log",
         env,
-        train_progress,
+        cli.train_progress,
     )
     train_seconds = time.perf_counter() - train_start
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
 
-    step(
+    cli.step(
         f"3/3 evaluating with lerobot-eval on {args.eval_episodes} new episodes (log: {run_dir / 'eval.log'})"
     )
     eval_start = time.perf_counter()
     k = [f"--policy.num_inference_steps={args.num_inference_steps}"] if args.num_inference_steps else []
-    run_streaming(
+    cli.run_streaming(
         [
-            console_script("lerobot-eval"),
+            cli.console_script("lerobot-eval"),
             f"--policy.path={checkpoint}",
             "--policy.device=cpu",
             *k,
             *eval_env_flags(read_recording_settings(data_dir)["env"], images=False),
             f"--eval.n_episodes={args.eval_episodes}",
             "--eval.batch_size=1",
-            f"--seed={EVAL_SEED + args.seed}",
+            f"--seed={cli.EVAL_SEED + args.seed}",
             f"--output_dir={eval_dir}",
         ],
         run_dir / "eval.log",
         env,
-        eval_progress,
+        cli.eval_progress,
     )
     eval_seconds = time.perf_counter() - eval_start
     overall = json.loads((eval_dir / "eval_info.json").read_text())["overall"]

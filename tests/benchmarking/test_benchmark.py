@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -176,18 +177,20 @@ def test_each_training_records_the_commit_that_made_it(tmp_path):
     assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
 
 
+def run_benchmark(cwd: Path, argv: list[str]) -> tuple[list[str], dict]:
+    """Run the pfm-benchmark CLI (offline, one thread); (its command, its environment)."""
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
+    command = [console_script("pfm-benchmark"), *argv]
+    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, f"pfm-benchmark failed:\n{result.stdout[-6000:]}\n{result.stderr[-6000:]}"
+    return command, env
+
+
 @pytest.mark.slow
 def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
-    command = [
-        console_script("pfm-benchmark"), "--budget", "ci",
-        "--methods", "pfm_cfm", "diffusion_images", "random_actions", "--ks", "1", "2",
-        "--results", str(results_md), "--output-dir", str(runs),
-    ]  # fmt: skip
-    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert result.returncode == 0, f"pfm-benchmark failed:\n{result.stdout[-6000:]}\n{result.stderr[-6000:]}"
-
+    argv = ["--budget", "ci", "--methods", "pfm_cfm", "diffusion_images", "random_actions", "--ks", "1", "2"]
+    command, env = run_benchmark(tmp_path, [*argv, "--results", str(results_md), "--output-dir", str(runs)])
     markdown = results_md.read_text()
     assert "CI-budget smoke run" in markdown
     (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")
@@ -359,3 +362,84 @@ def test_the_latency_probes_observation_carries_the_cloud_on_this_lerobot_line()
     cloud_keys = accepted & set(converted)
     assert cloud_keys, f"no cloud among {sorted(converted)}"
     assert converted[cloud_keys.pop()].shape == (1, recording["cloud"]["num_points"], 3)
+
+
+def test_each_suite_has_its_budgets_tasks_and_methods():
+    parse = benchmark.build_parser().parse_args
+    panda = runner.resolve_settings(parse(["--budget", "ci"]))
+    assert (panda["suite"], panda["budget"], panda["image_camera"]) == ("panda", "ci", "front")
+    metaworld = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "ci"]))
+    assert (metaworld["suite"], metaworld["budget"]) == ("metaworld", "metaworld_ci")
+    assert metaworld["tasks"] == ["drawer-open-v3"] and metaworld["image_camera"] == "corner2"
+    assert runner.resolve_settings(parse(["--suite", "metaworld", "--tasks", "push"]))["tasks"] == ["push-v3"]
+    # Meta-World's 4-D actions have no rotation: CFM on SO(3) is left out, or refused by name.
+    every = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "ci"]))["methods"]
+    assert "pfm_cfm" in every and "expert" in every and not any("so3" in m for m in every)
+    assert "pfm_cfm_so3" in panda["methods"]
+    for argv, message in (
+        (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
+        (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
+        (["--suite", "metaworld", "--methods", "pfm_cfm_so3"], "does not apply to the metaworld suite"),
+        (["--tasks", "push"], "Unknown task 'push'"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            runner.resolve_settings(parse(argv))
+    # The CLI turns them into a usage error (exit 2), before anything is written.
+    with pytest.raises(SystemExit) as exit_info:
+        benchmark.main(["--suite", "metaworld", "--budget", "cpu_long"])
+    assert exit_info.value.code == 2
+
+
+def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
+    periodic = {
+        str(step): {"success": value}
+        for step, value in zip(range(8), (10, 90, 40, 80, 70, 20, 60, 0), strict=True)
+    }
+    assert benchmark_report.best5_value({"periodic": periodic}) == pytest.approx((90 + 80 + 70 + 60 + 40) / 5)
+    assert benchmark_report.best5_value({"periodic": {"1": {"success": 30.0}}}) == 30.0  # fewer: all of them
+    assert benchmark_report.best5_value({}) is None
+    ci = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    settings = ci | {"steps": 1000, "periodic_evals": 4}
+    cfm, diffusion = benchmark_budgets.METHODS["pfm_cfm"], benchmark_budgets.METHODS["diffusion_images"]
+    assert runner.periodic_steps(settings, cfm) == [250, 500, 750, 1000]
+    assert runner.periodic_steps(settings, diffusion) == []  # DP3's statistic is for PointFlowMatch
+    assert "--save_freq=250" in runner.train_command(settings, cfm, "t", 0, Path("d"), Path("o"))
+    assert "--save_freq=1000" in runner.train_command(settings, diffusion, "t", 0, Path("d"), Path("o"))
+
+
+@pytest.mark.slow
+def test_metaworld_ci_budget_end_to_end_through_the_real_clis(tmp_path):
+    pytest.importorskip("metaworld.env_dict", reason="Meta-World is not installed (the [metaworld] extra)")
+    results_md, runs = tmp_path / "docs" / "RESULTS_metaworld.md", tmp_path / "runs"
+    methods = ["pfm_cfm", "diffusion_images", "random_actions", "expert"]
+    argv = ["--suite", "metaworld", "--budget", "ci", "--methods", *methods, "--ks", "1"]
+    run_benchmark(tmp_path, [*argv, "--results", str(results_md), "--output-dir", str(runs)])
+    markdown = results_md.read_text()
+    assert markdown.startswith("# Results: Meta-World") and "CI-budget smoke run" in markdown
+    for label in (
+        "PointFlowMatch (points, CFM / clean chunk), final checkpoint",
+        "Diffusion Policy (images",
+        "Scripted",
+    ):
+        (row,) = table_rows(markdown, label)
+        assert 0.0 <= float(row[1]) <= 100.0  # drawer-open-v3, one seed
+    (dp3_stat,) = table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk), DP3's statistic")
+    assert 0.0 <= float(dp3_stat[1]) <= 100.0
+    (published,) = table_rows(markdown, "DP3 (published")
+    assert published[1:] == ["100 ± 0", "100.0"]
+    # Every method trained on the one recorded Meta-World dataset, with the corner2 image.
+    data = runs / "drawer-open-v3" / "data"
+    info = json.loads((data / "meta" / "info.json").read_text())
+    assert info["features"]["action"]["names"] == ["dx", "dy", "dz", "gripper"]
+    assert {"observation.pointcloud", "observation.images.corner2"} <= set(info["features"])
+    assert json.loads((data / "meta" / "pfm_recording.json").read_text())["env"]["suite"] == "metaworld"
+    saved = json.loads((runs / "results.json").read_text())["runs"]["drawer-open-v3"]
+    cfm = saved["pfm_cfm"]["0"]
+    assert set(cfm["k"]) == {"1"} and len(cfm["periodic"]) == 2  # the ci budget's periodic evaluations
+    assert all(r["n_episodes"] == 1 for r in cfm["periodic"].values())
+    assert cfm["main"]["latency_ms"] > 0 and saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
+    for rollout in ("random_actions", "expert"):  # no training, no lerobot-eval: their own rollouts
+        assert saved[rollout]["0"]["main"]["n_episodes"] == 2
+    commands = [line.split()[0] for line in markdown.splitlines() if line.startswith(("pfm-", "lerobot-"))]
+    # cfm: default, k = 1 and its 2 periodic checkpoints; diffusion: default.
+    assert commands.count("lerobot-train") == 2 and commands.count("lerobot-eval") == 5

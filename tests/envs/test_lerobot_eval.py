@@ -8,8 +8,8 @@ import os
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
+from policy_helpers import check_eval_info
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.cli import console_script
@@ -58,19 +58,7 @@ def test_record_train_and_lerobot_eval(tmp_path):
          f"--output_dir={out}"],
         tmp_path,
     )  # fmt: skip
-    result = json.loads((out / "eval_info.json").read_text())
-    overall = result["overall"]
-    assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
-    successes = result["per_task"][0]["metrics"]["successes"]
-    assert len(successes) == 2 and all(isinstance(s, bool) for s in successes)
-    assert overall["video_paths"] and all(Path(p).exists() for p in overall["video_paths"])
-    # Playable: the video camera's 256 px frames, one per step (and the first observation's).
-    import av
-
-    with av.open(overall["video_paths"][0]) as video:
-        frames = [frame.to_ndarray(format="rgb24") for frame in video.decode(video=0)]
-    assert len(frames) >= 2 and frames[0].shape == (256, 256, 3)
-    assert not np.array_equal(frames[0], frames[-1])  # the arm moved
+    check_eval_info(out, 2, (256, 256, 3))  # the video camera's 256 px frames, one per step
 
 
 def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from _env_flags import parse_env_flags
 
 from lerobot_pointflowmatch.data import record
 from lerobot_pointflowmatch.data.recording_settings import (
@@ -78,16 +79,6 @@ def test_rollout_frames_pair_each_observation_with_the_action_taken(tmp_path):
         env.close()
 
 
-def parse_env_flags(flags: list[str]):
-    """What lerobot-eval's draccus makes of ``--env.*`` flags (the type flag picks the class)."""
-    import draccus
-
-    from lerobot_pointflowmatch.envs.configs import PandaPointCloudEnvConfig
-
-    assert flags[0] == "--env.type=panda_pointcloud"
-    return draccus.parse(PandaPointCloudEnvConfig, args=["--" + f.removeprefix("--env.") for f in flags[1:]])
-
-
 def test_record_with_images_and_colour(tmp_path):
     root = tmp_path / "with_images"
     env = {
@@ -125,12 +116,14 @@ def test_the_recording_settings_rebuild_the_same_env_in_lerobot_eval(tmp_path):
     saved = read_recording_settings(tmp_path / "d")
     assert (saved["seed"], saved["episodes"], saved["attempts"]) == (3, 1, 1)
     assert saved["env"] == resolve_env_settings("close_door", env) and saved["env"]["task"] == "close_door"
+    assert saved["env"]["suite"] == "panda"
     assert CloudSettings.from_dict(saved["env"]["cloud"]) == cloud and cloud.table_clearance > 0
 
     for images in (True, False):
         rebuilt = parse_env_flags(eval_env_flags(saved["env"], images=images))
+        assert type(rebuilt).__name__ == "PandaPointCloudEnvConfig"
         assert rebuilt.task == "close_door" and rebuilt.cloud == cloud
-        expected = {k: v for k, v in saved["env"].items() if k != "task"}
+        expected = {k: v for k, v in saved["env"].items() if k not in ("task", "suite")}
         if not images:
             expected["image_cameras"] = []
         kwargs = {k: list(v) if isinstance(v, tuple) else v for k, v in rebuilt.gym_kwargs.items()}

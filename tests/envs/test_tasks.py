@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_pointflowmatch.envs.ee import matrix_to_rot6d, random_rotation
 from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE, SceneConfig
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
@@ -34,6 +33,7 @@ from lerobot_pointflowmatch.envs.tasks.articulated import (
     Threshold,
 )
 from lerobot_pointflowmatch.envs.tasks.base import WaypointExpert
+from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d_np, random_rotation_np
 
 CAMERAS = ("left_shoulder", "right_shoulder", "overhead")
 
@@ -306,7 +306,7 @@ def test_flailing_the_wrist_does_not_succeed(case_sim: tuple[Case, TaskSim]):
         sim.reset(seed)
         action = sim.agent_pos().astype(np.float64)
         for _ in range(sim.task.info.max_episode_steps):
-            action[3:9] = matrix_to_rot6d(random_rotation(rng))
+            action[3:9] = matrix_to_rot6d_np(random_rotation_np(rng))
             action[9] = rng.uniform()
             sim.step(action)
             assert not sim.is_success(), seed

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import safetensors.torch
 import torch
-from policy_helpers import run_cli
+from policy_helpers import run_cli, synthetic_train_flags
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type)
 from lerobot_pointflowmatch import compat
@@ -49,12 +49,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
     out = tmp_path / "run"
     log = accelerate_train(
         [
-            "--policy.type=pointflowmatch",
-            "--dataset.repo_id=local/pfm_synthetic_reach",
-            f"--dataset.root={root}",
-            "--policy.device=cpu",
-            "--policy.push_to_hub=false",
-            "--policy.horizon=8",
+            *synthetic_train_flags(root),
             "--policy.pointnet_norm=batch",  # BatchNorm buffers are broadcast by DDP each step
             "--steps=12",
             "--batch_size=4",

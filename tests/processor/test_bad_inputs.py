@@ -10,14 +10,7 @@ import torch
 from policy_helpers import N_POINTS, build, episode_samples, tiny_config
 
 from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
-from lerobot_pointflowmatch.processor.pointcloud_steps import (
-    DepthCamera,
-    DepthToPointCloudStep,
-    PointCloudCropStep,
-    PointCloudSampleStep,
-    StatisticalOutlierRemovalStep,
-    VoxelDownsampleStep,
-)
+from lerobot_pointflowmatch.processor import pointcloud_steps as steps
 from lerobot_pointflowmatch.processor.steps import PointCloudInputStep
 
 KEY = "observation.pointcloud"
@@ -68,10 +61,10 @@ def test_the_post_processor_rejects_non_finite_actions(policy_and_processors):
 
 EMPTY_STEPS = [
     PointCloudInputStep(allow_missing_points=True),
-    PointCloudCropStep(low=(-1, -1, -1), high=(1, 1, 1)),
-    VoxelDownsampleStep(voxel_size=0.01),
-    StatisticalOutlierRemovalStep(num_neighbors=4),
-    PointCloudSampleStep(num_points=8),
+    steps.PointCloudCropStep(low=(-1, -1, -1), high=(1, 1, 1)),
+    steps.VoxelDownsampleStep(voxel_size=0.01),
+    steps.StatisticalOutlierRemovalStep(num_neighbors=4),
+    steps.PointCloudSampleStep(num_points=8),
 ]
 
 
@@ -99,11 +92,13 @@ POSE = np.eye(4).tolist()
 )
 def test_impossible_cameras_are_refused_by_name(intrinsics, cam_to_world, message):
     with pytest.raises(ValueError, match=rf"camera 'observation.depth' .*{message}"):
-        DepthCamera("observation.depth", intrinsics=intrinsics, cam_to_world=cam_to_world)
+        steps.DepthCamera("observation.depth", intrinsics=intrinsics, cam_to_world=cam_to_world)
     # The same check applies to matrices that arrive with the observation (a moving camera).
-    step = DepthToPointCloudStep(
+    step = steps.DepthToPointCloudStep(
         cameras=[
-            DepthCamera("observation.depth", intrinsics_key="observation.K", cam_to_world_key="observation.T")
+            steps.DepthCamera(
+                "observation.depth", intrinsics_key="observation.K", cam_to_world_key="observation.T"
+            )
         ]
     )
     observation = {

@@ -13,20 +13,13 @@ import open3d as o3d  # part of the test set-up (the package's `open3d` extra)
 import pytest
 import torch
 from lerobot.processor import PolicyProcessorPipeline
-from policy_helpers import run_cli
+from policy_helpers import run_cli, synthetic_train_flags
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the steps)
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
+from lerobot_pointflowmatch.processor import pointcloud_steps as pcs
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig, pointcloud_steps
-from lerobot_pointflowmatch.processor.pointcloud_steps import (
-    DepthCamera,
-    DepthToPointCloudStep,
-    PointCloudCropStep,
-    PointCloudSampleStep,
-    StatisticalOutlierRemovalStep,
-    VoxelDownsampleStep,
-)
 
 KEY = "observation.pointcloud"
 SIZE = 48  # depth image side
@@ -86,14 +79,14 @@ CAMERA_POSES = [
 ]
 
 
-def depth_camera(i: int, **overrides) -> DepthCamera:
+def depth_camera(i: int, **overrides) -> pcs.DepthCamera:
     fields = dict(
         depth_key=f"observation.depth.cam{i}",
         intrinsics=intrinsics().tolist(),
         cam_to_world=CAMERA_POSES[i].tolist(),
         color_key=f"observation.images.cam{i}",
     )
-    return DepthCamera(**(fields | overrides))
+    return pcs.DepthCamera(**(fields | overrides))
 
 
 def scene_observation(batch: tuple[int, ...] = (), unit: float = 1.0) -> dict[str, torch.Tensor]:
@@ -113,7 +106,7 @@ def scene_observation(batch: tuple[int, ...] = (), unit: float = 1.0) -> dict[st
 
 
 def test_depth_reprojects_onto_the_ray_traced_scene():
-    step = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
+    step = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
     obs = scene_observation()
     cloud = step.observation(dict(obs))[KEY]
     assert cloud.shape == (1, 2 * SIZE * SIZE, 3)
@@ -126,7 +119,7 @@ def test_depth_reprojects_onto_the_ray_traced_scene():
 
 
 def test_millimetre_depth_and_camera_parameters_from_the_observation():
-    metres = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(
+    metres = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(
         scene_observation((2,))
     )
     obs = {k: v for k, v in scene_observation((2,), unit=1e-3).items()}
@@ -146,7 +139,7 @@ def test_millimetre_depth_and_camera_parameters_from_the_observation():
         )
         for i in range(2)
     ]
-    mm = DepthToPointCloudStep(cameras=cameras, depth_scale=1e-3).observation(obs)[KEY]
+    mm = pcs.DepthToPointCloudStep(cameras=cameras, depth_scale=1e-3).observation(obs)[KEY]
     assert mm.shape == metres[KEY].shape == (2, 2 * SIZE * SIZE, 3)
     valid = torch.isfinite(mm).all(-1)
     assert torch.equal(valid, torch.isfinite(metres[KEY]).all(-1))
@@ -155,9 +148,9 @@ def test_millimetre_depth_and_camera_parameters_from_the_observation():
 
 
 def test_max_depth_drops_far_returns():
-    near = DepthToPointCloudStep(cameras=[depth_camera(0)], max_depth=0.9).observation(scene_observation())[
-        KEY
-    ]
+    near = pcs.DepthToPointCloudStep(cameras=[depth_camera(0)], max_depth=0.9).observation(
+        scene_observation()
+    )[KEY]
     depth = scene_observation()["observation.depth.cam0"]
     assert int(torch.isfinite(near).all(-1).sum()) == int(((depth > 0) & (depth <= 0.9)).sum()) > 0
 
@@ -165,9 +158,9 @@ def test_max_depth_drops_far_returns():
 def test_min_depth_drops_near_returns_such_as_lerobot_videos_no_return_value():
     depth = scene_observation()["observation.depth.cam0"]
     obs = {"observation.depth.cam0": torch.where(depth > 0, depth, torch.full_like(depth, 0.01))}
-    kept = DepthToPointCloudStep(cameras=[depth_camera(0)], min_depth=0.011).observation(obs)[KEY]
+    kept = pcs.DepthToPointCloudStep(cameras=[depth_camera(0)], min_depth=0.011).observation(obs)[KEY]
     assert int(torch.isfinite(kept).all(-1).sum()) == int((depth > 0).sum()) > 0
-    clamped = DepthToPointCloudStep(cameras=[depth_camera(0)]).observation(dict(obs))[KEY]
+    clamped = pcs.DepthToPointCloudStep(cameras=[depth_camera(0)]).observation(dict(obs))[KEY]
     assert bool(torch.isfinite(clamped).all())  # without it, "no return" became points 1 cm away
 
 
@@ -176,12 +169,12 @@ def test_lerobot_depth_images_carry_a_channel_dim():
     plain = scene_observation((2, 3))
     with_channel = {k: v.unsqueeze(-3) for k, v in plain.items() if "depth" in k}
     cameras = [depth_camera(0, depth_channel=True), depth_camera(1, depth_channel=True)]
-    got = DepthToPointCloudStep(cameras=cameras).observation(with_channel)[KEY]
-    expected = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(plain)[KEY]
+    got = pcs.DepthToPointCloudStep(cameras=cameras).observation(with_channel)[KEY]
+    expected = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(plain)[KEY]
     assert got.shape == (2, 3, 2 * SIZE * SIZE, 3)
     torch.testing.assert_close(got, expected, equal_nan=True)
     with pytest.raises(ValueError, match=r"must be \(\.\.\., 1, H, W\) \(depth_channel\)"):
-        DepthToPointCloudStep(cameras=cameras).observation(plain)
+        pcs.DepthToPointCloudStep(cameras=cameras).observation(plain)
 
 
 def test_the_config_reads_a_lerobot_depth_feature_as_channel_first():
@@ -205,19 +198,19 @@ def test_the_config_reads_a_lerobot_depth_feature_as_channel_first():
 
 def test_colour_stays_with_its_pixel_channel_last_or_first():
     obs = scene_observation((3,))
-    last = DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(dict(obs))[KEY]
+    last = pcs.DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(dict(obs))[KEY]
     rgb = obs["observation.images.cam0"].reshape(3, -1, 3).float() / 255
     valid = torch.isfinite(last[..., 0])
     torch.testing.assert_close(last[..., 3:][valid], rgb[valid])
     obs["observation.images.cam0"] = (
         obs["observation.images.cam0"].permute(0, 3, 1, 2).float() / 255
     )  # LeRobot's
-    first = DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(dict(obs))[KEY]
+    first = pcs.DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(dict(obs))[KEY]
     torch.testing.assert_close(first, last, equal_nan=True)
 
 
 def test_batch_and_time_dims_are_kept():
-    step = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
+    step = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
     cloud = step.observation(scene_observation((2, 3)))[KEY]
     single = step.observation(scene_observation())[KEY]
     assert cloud.shape == (2, 3, 2 * SIZE * SIZE, 3)
@@ -225,7 +218,7 @@ def test_batch_and_time_dims_are_kept():
 
 
 def test_depth_step_passes_a_ready_cloud_and_names_missing_cameras():
-    step = DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
+    step = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
     ready = {KEY: torch.rand(1, 10, 3)}
     assert step.observation(dict(ready))[KEY] is ready[KEY]
     obs = scene_observation()
@@ -240,19 +233,21 @@ def test_mismatched_camera_inputs_are_named():
     obs = scene_observation((2,))
     obs["observation.depth.cam1"] = obs["observation.depth.cam1"][:1]
     with pytest.raises(ValueError, match="same batch/time layout"):
-        DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(obs)
+        pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(obs)
     obs = scene_observation((2,)) | {"K": torch.as_tensor(intrinsics()).expand(3, 3, 3)}
     with pytest.raises(ValueError, match="3 matrices for 2 depth images"):
-        DepthToPointCloudStep(cameras=[depth_camera(0, intrinsics=None, intrinsics_key="K")]).observation(obs)
+        pcs.DepthToPointCloudStep(cameras=[depth_camera(0, intrinsics=None, intrinsics_key="K")]).observation(
+            obs
+        )
     obs = scene_observation() | {"observation.images.cam0": torch.zeros(SIZE, SIZE + 1, 3)}
     with pytest.raises(ValueError, match="to match depth"):
-        DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(obs)
+        pcs.DepthToPointCloudStep(cameras=[depth_camera(0)], use_color=True).observation(obs)
     with pytest.raises(ValueError, match=r"intrinsics must be \(3, 3\)"):
         depth_camera(0, intrinsics=np.eye(4).tolist())
     with pytest.raises(ValueError, match="give cam_to_world or cam_to_world_key"):
         depth_camera(0, cam_to_world=None)
     with pytest.raises(ValueError, match=r"must be \(\.\.\., H, W\)"):
-        DepthToPointCloudStep(cameras=[depth_camera(0)]).observation(
+        pcs.DepthToPointCloudStep(cameras=[depth_camera(0)]).observation(
             {"observation.depth.cam0": torch.ones(5)}
         )
 
@@ -260,7 +255,7 @@ def test_mismatched_camera_inputs_are_named():
 def test_no_valid_depth_names_the_step():
     obs = {k: torch.zeros_like(v) if "depth" in k else v for k, v in scene_observation().items()}
     with pytest.raises(EmptyPointCloudError, match="empty after depth to points"):
-        DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(obs)
+        pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)]).observation(obs)
 
 
 # --------------------------------------------------------------------------- crop, voxel, outliers vs open3d
@@ -293,7 +288,7 @@ def test_voxel_step_matches_open3d_one_point_per_voxel():
     for b in range(len(clouds)):
         low = torch.nanquantile(clouds[b], 0.0, dim=0)  # NaN-aware minimum
         clouds[b] += voxel * 7 + voxel / 2 - low
-    out = VoxelDownsampleStep(voxel_size=voxel).observation({KEY: clouds.clone()})[KEY]
+    out = pcs.VoxelDownsampleStep(voxel_size=voxel).observation({KEY: clouds.clone()})[KEY]
     for b in range(len(clouds)):
         ours = out[b][torch.isfinite(out[b]).all(-1)].numpy()
         theirs = np.asarray(o3d_cloud(clouds[b].numpy()).voxel_down_sample(voxel).points)
@@ -315,9 +310,9 @@ def test_outlier_step_matches_open3d():
     for b, n in enumerate(sizes):
         clouds[b, :n] = torch.from_numpy(rng.random((n, 3)))
         clouds[b, :10] += 3.0  # far outliers
-    out = StatisticalOutlierRemovalStep(num_neighbors=4, std_ratio=1.0).observation({KEY: clouds.clone()})[
-        KEY
-    ]
+    out = pcs.StatisticalOutlierRemovalStep(num_neighbors=4, std_ratio=1.0).observation(
+        {KEY: clouds.clone()}
+    )[KEY]
     for b, n in enumerate(sizes):
         kept = torch.isfinite(out[b, :n]).all(-1).nonzero().flatten().numpy()
         _, index = o3d_cloud(clouds[b].numpy()).remove_statistical_outlier(4, 1.0)
@@ -329,15 +324,15 @@ def test_outlier_step_matches_open3d():
 def test_crop_keeps_the_box_and_empty_crop_names_the_step():
     clouds = random_clouds()
     low, high = (-0.1, -0.1, -0.1), (0.2, 0.2, 0.2)
-    out = PointCloudCropStep(low=low, high=high).observation({KEY: clouds.clone()})[KEY]
+    out = pcs.PointCloudCropStep(low=low, high=high).observation({KEY: clouds.clone()})[KEY]
     inside = ((clouds >= torch.tensor(low)) & (clouds <= torch.tensor(high))).all(-1)
     assert torch.equal(torch.isfinite(out).all(-1), inside)
     with pytest.raises(
         EmptyPointCloudError, match=r"empty after the workspace crop to low=\[5.0, 5.0, 5.0\]"
     ):
-        PointCloudCropStep(low=(5, 5, 5), high=(6, 6, 6)).observation({KEY: clouds})
+        pcs.PointCloudCropStep(low=(5, 5, 5), high=(6, 6, 6)).observation({KEY: clouds})
     with pytest.raises(ValueError, match="low < high"):
-        PointCloudCropStep(low=(0, 0, 1), high=(1, 1, 0))
+        pcs.PointCloudCropStep(low=(0, 0, 1), high=(1, 1, 0))
 
 
 # --------------------------------------------------------------------------- the whole pipeline
@@ -379,7 +374,7 @@ def test_evaluation_sampling_is_deterministic_and_training_sampling_random():
     assert not torch.equal(train[0], train[1])
     evaluation = pipe({KEY: clouds.clone()})[KEY]
     assert not torch.equal(train[0], evaluation)
-    voxels = VoxelDownsampleStep(voxel_size=0.02).observation({KEY: clouds.clone()})[KEY]
+    voxels = pcs.VoxelDownsampleStep(voxel_size=0.02).observation({KEY: clouds.clone()})[KEY]
     for sample in (*train, evaluation):  # every sample is a subset of the same voxels
         for b in range(2):
             pool = {tuple(r) for r in voxels[b][torch.isfinite(voxels[b]).all(-1)].tolist()}
@@ -416,11 +411,11 @@ def test_wrong_shapes_are_named():
     with pytest.raises(ValueError, match=r"has 4 channels per point"):
         pipeline()({KEY: torch.rand(2, 100, 4)})
     with pytest.raises(ValueError, match="must be \\(\\.\\.\\., N, 3\\) or \\(\\.\\.\\., N, 6\\)"):
-        VoxelDownsampleStep().observation({KEY: torch.rand(100)})
+        pcs.VoxelDownsampleStep().observation({KEY: torch.rand(100)})
     with pytest.raises(KeyError, match="no point cloud at 'observation.pointcloud'"):
         pipeline()({"observation.state": torch.zeros(1, 10)})
     with pytest.raises(ValueError, match="unknown; choose one of"):
-        PointCloudSampleStep(eval_sampling="nearest")
+        pcs.PointCloudSampleStep(eval_sampling="nearest")
 
 
 def test_config_problems_say_what_to_change():
@@ -552,12 +547,7 @@ def test_lerobot_train_takes_the_processing_flags_and_saves_them(tmp_path: Path)
     write_synthetic_dataset(root, num_episodes=2, n_points=64, seed=0)
     out = tmp_path / "run"
     args = [
-        "--policy.type=pointflowmatch",
-        "--dataset.repo_id=local/pfm_synthetic_reach",
-        f"--dataset.root={root}",
-        "--policy.device=cpu",
-        "--policy.push_to_hub=false",
-        "--policy.horizon=8",
+        *synthetic_train_flags(root),
         "--policy.cloud.crop_low=[-2,-2,-2]",
         "--policy.cloud.crop_high=[2,2,2]",
         "--policy.cloud.voxel_size=0.005",
@@ -598,8 +588,8 @@ def test_chunked_cpu_processing_matches_one_pass(monkeypatch):
     import lerobot_pointflowmatch.processor.pointcloud_steps as steps
 
     clouds = coloured(random_clouds((900, 1500, 400, 1200, 700)))
-    voxel = VoxelDownsampleStep(voxel_size=0.02)
-    crop = PointCloudCropStep(low=(-0.2, -0.2, -0.2), high=(0.2, 0.2, 0.2))
+    voxel = pcs.VoxelDownsampleStep(voxel_size=0.02)
+    crop = pcs.PointCloudCropStep(low=(-0.2, -0.2, -0.2), high=(0.2, 0.2, 0.2))
     whole = voxel.observation(crop.observation({KEY: clouds}))[KEY]
     monkeypatch.setattr(steps, "CPU_CHUNK_POINTS", 2 * clouds.shape[1])  # two clouds per chunk
     chunked = voxel.observation(crop.observation({KEY: clouds}))[KEY]

@@ -13,8 +13,10 @@ Observation (a dict):
   ``num_points`` (default 512, farthest-point). Meta-World's visible sites are drawn into the
   depth as MuJoCo's default renderer (and so DP3) draws them: the goal sphere is in the cloud,
   the only place a policy sees a task's randomized goal (``draw_sites=False``: geometry only);
-- ``pixels`` with ``video_in_observation``: {video camera: (H, W, 3) uint8}, LeRobot 0.7's
-  video source (it records the first RGB observation).
+- ``pixels`` (with ``image_cameras``, or ``video_in_observation``): {camera: (H, W, 3) uint8},
+  right side up, the RGB images of image-based baselines. With ``video_in_observation`` the
+  video camera's frame comes first (LeRobot 0.7 records its videos from the first RGB
+  observation); when the video camera is also an image camera its image is that frame.
 
 Action: (4,) Meta-World's command, clipped to [-1, 1]: the hand's mocap target moves by 1 cm
 per unit along x, y, z, and the gripper's effort (-1 opens, +1 closes). Shape (4,) or (1, 4);
@@ -49,6 +51,7 @@ from lerobot_pointflowmatch.envs.metaworld.compat import import_metaworld
 from lerobot_pointflowmatch.envs.metaworld.defaults import MetaWorldCloudSettings
 from lerobot_pointflowmatch.envs.metaworld.tasks import INSTRUCTIONS, canonical_task, expert_class_name
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
+from lerobot_pointflowmatch.envs.spaces import pointcloud_observation_space
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 metaworld = import_metaworld()  # raises naming the install extra; patches Meta-World for MuJoCo 4
@@ -82,6 +85,8 @@ class MetaWorldPointCloudEnv(gym.Env):
         video_camera: the camera of ``render()`` and of the video frames.
         crop_boxes: ((low xyz), (high xyz)) boxes, world frame; a point is kept in any of them.
         draw_sites: draw Meta-World's visible sites (goal, robot markers) into depth and video.
+        image_cameras: cameras returned as RGB ``pixels`` (for image-based baselines).
+        image_size: (height, width) of those images.
         **cloud_fields: single CloudSettings fields (``num_points=256``), over ``cloud``.
     """
 
@@ -100,6 +105,8 @@ class MetaWorldPointCloudEnv(gym.Env):
         video_camera: str = defaults.CLOUD_CAMERA,
         crop_boxes: Sequence[tuple[Sequence[float], Sequence[float]]] = defaults.CROP_BOXES,
         draw_sites: bool = True,
+        image_cameras: Sequence[str] = (),
+        image_size: tuple[int, int] = (128, 128),
         **cloud_fields: Any,
     ):
         super().__init__()
@@ -122,6 +129,7 @@ class MetaWorldPointCloudEnv(gym.Env):
         self.render_mode = render_mode
         self.cloud_key = cloud_key
         self.video_camera, self.video_in_observation = video_camera, video_in_observation
+        self.image_cameras = tuple(image_cameras)
 
         # The task's env without Meta-World's renderer (ours renders depth and video), its task
         # set as MT1 sets it (goal in the observation), then unfrozen so that every reset draws
@@ -157,7 +165,11 @@ class MetaWorldPointCloudEnv(gym.Env):
         self._video_renderer = None
         if video_in_observation or render_mode == "rgb_array":
             self._video_renderer = MultiCameraRenderer(model, (video_camera,), *video_size, site_groups=sites)
-            self._video_camera_id = model.camera(video_camera).id
+        self._image_renderer = None
+        if self.image_cameras:
+            self._image_renderer = MultiCameraRenderer(
+                model, self.image_cameras, *image_size, site_groups=sites
+            )
         # Intrinsics are fixed per camera; extrinsics are read per frame (behindGripper and
         # gripperPOV ride on the hand).
         self._intrinsics = torch.from_numpy(
@@ -174,23 +186,18 @@ class MetaWorldPointCloudEnv(gym.Env):
         box_low = torch.stack([low for low, _ in self.crop_boxes]).amin(0).numpy()
         box_high = torch.stack([high for _, high in self.crop_boxes]).amax(0).numpy()
 
-        point_low, point_high = box_low, box_high
-        if cloud.use_color:
-            point_low, point_high = np.r_[point_low, 0, 0, 0], np.r_[point_high, 1, 1, 1]
-        n = cloud.num_points
-        observation = {
-            "agent_pos": spaces.Box(-REACH, REACH, (defaults.STATE_DIM,), np.float32),
-            cloud_key: spaces.Box(
-                np.broadcast_to(point_low, (n, len(point_low))).astype(np.float32),
-                np.broadcast_to(point_high, (n, len(point_high))).astype(np.float32),
-                dtype=np.float32,
-            ),
+        sizes = {c: tuple(video_size) for c in self._video_cameras()} | {
+            c: tuple(image_size) for c in self.image_cameras
         }
-        if video_in_observation:
-            observation["pixels"] = spaces.Dict(
-                {video_camera: spaces.Box(0, 255, (*video_size, 3), np.uint8)}
-            )
-        self.observation_space = spaces.Dict(observation)
+        self.observation_space = pointcloud_observation_space(
+            spaces.Box(-REACH, REACH, (defaults.STATE_DIM,), np.float32),
+            cloud_key,
+            cloud.num_points,
+            box_low,
+            box_high,
+            cloud.use_color,
+            sizes,
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (defaults.ACTION_DIM,), np.float32)
         self._torch_rng = torch.Generator()
         self._steps = 0
@@ -219,30 +226,44 @@ class MetaWorldPointCloudEnv(gym.Env):
         action = action.reshape(-1)
         if not np.isfinite(action).all():
             raise ValueError(f"action contains NaN or inf: {action.tolist()}")
-        # Meta-World clips the motion to [-1, 1] itself but passes the gripper effort on as it is.
-        action = np.clip(action, -1.0, 1.0).astype(np.float32)
-        self._raw_obs, reward, _, _, mw_info = self._mw.step(action)
-        self._steps += 1
-        self._succeeded |= bool(mw_info["success"])
+        reward = self._step_metaworld(action)
         truncated = self._steps >= self.episode_steps
         info = {"is_success": self._succeeded, "task": self.task_name}
         return self._observation(), float(reward), self._succeeded, truncated, info
+
+    def advance(self, action: np.ndarray) -> bool:
+        """Step Meta-World by ``action`` (4,) without making an observation (no rendering: the
+        chance level and the expert's success rate need only the physics); returns whether the
+        episode has succeeded (at this step or an earlier one)."""
+        self._step_metaworld(np.asarray(action, dtype=np.float64).reshape(defaults.ACTION_DIM))
+        return self._succeeded
+
+    def _step_metaworld(self, action: np.ndarray) -> float:
+        # Meta-World clips the motion to [-1, 1] itself but passes the gripper effort on as it is.
+        self._raw_obs, reward, _, _, mw_info = self._mw.step(np.clip(action, -1.0, 1.0).astype(np.float32))
+        self._steps += 1
+        self._succeeded |= bool(mw_info["success"])
+        return reward
 
     def render(self) -> np.ndarray | None:
         """(H, W, 3) uint8 frame of the video camera, right side up (None without a renderer)."""
         if self._video_renderer is None:
             return None
         self._sync_kinematics()
-        frame = self._video_renderer.render(self._mw.data)[self.video_camera]
+        return self._upright_rgb(
+            self._video_renderer.render(self._mw.data)[self.video_camera], self.video_camera
+        )
+
+    def _upright_rgb(self, frame, camera: str) -> np.ndarray:
         rgb = frame.rgb
         rgb[frame.depth == 0] = VIDEO_BACKGROUND
         # Meta-World mounts its corner cameras with the image's up (the camera's y axis) pointing
         # at the floor (LeRobot flips corner2 for the same reason): turn such a frame half a turn.
-        up = self._mw.data.cam_xmat[self._video_camera_id].reshape(3, 3)[:, 1]
+        up = self._mw.data.cam_xmat[self._mw.model.camera(camera).id].reshape(3, 3)[:, 1]
         return np.ascontiguousarray(rgb[::-1, ::-1]) if up[2] < 0 else rgb
 
     def close(self) -> None:
-        for renderer in (self._depth_renderer, self._video_renderer):
+        for renderer in (self._depth_renderer, self._image_renderer, self._video_renderer):
             if renderer is not None:
                 renderer.close()
         self._mw.close()
@@ -322,8 +343,23 @@ class MetaWorldPointCloudEnv(gym.Env):
         mujoco.mj_kinematics(self._mw.model, self._mw.data)
         mujoco.mj_camlight(self._mw.model, self._mw.data)
 
+    def _video_cameras(self) -> tuple[str, ...]:
+        # A video camera that is an image camera has its frame in pixels already (first).
+        wanted = self.video_in_observation and self.video_camera not in self.image_cameras
+        return (self.video_camera,) if wanted else ()
+
+    def _pixel_order(self) -> tuple[str, ...]:
+        order = (*self._video_cameras(), *self.image_cameras)
+        if self.video_in_observation:  # the video camera first: LeRobot 0.7 records the first RGB
+            order = (self.video_camera, *(c for c in order if c != self.video_camera))
+        return order
+
     def _observation(self) -> dict:
         obs = {"agent_pos": self.agent_pos(), self.cloud_key: self.point_cloud()}
-        if self.video_in_observation:
-            obs["pixels"] = {self.video_camera: self.render()}  # first RGB: LeRobot 0.7's video
+        pixels = {c: self.render() for c in self._video_cameras()}
+        if self.image_cameras:
+            frames = self._image_renderer.render(self._mw.data)  # kinematics synced by point_cloud()
+            pixels |= {c: self._upright_rgb(frames[c], c) for c in self.image_cameras}
+        if pixels:
+            obs["pixels"] = {c: pixels[c] for c in self._pixel_order()}
         return obs

@@ -89,3 +89,29 @@ def expert_class_name(task: str) -> str:
     task = canonical_task(task)
     base = task.removesuffix(f"-{VERSION}")
     return _EXPERT_EXCEPTIONS.get(task, f"Sawyer{''.join(p.title() for p in base.split('-'))}V3Policy")
+
+
+# The benchmark's tasks (pfm-benchmark --suite metaworld): 12 spanning DP3's difficulty groups
+# (from Seo et al.), with DP3's and image Diffusion Policy's published success (%, mean +- std
+# over 3 seeds; DP3's appendix table, Ze et al., RSS 2024): {group: {task: (DP3, Diffusion Policy)}}.
+PUBLISHED_BY_GROUP: dict[str, dict[str, tuple[tuple[float, float], tuple[float, float]]]] = {
+    "easy": {
+        "drawer-open-v3": ((100, 0), (93, 3)),
+        "door-open-v3": ((99, 1), (98, 3)),
+        "button-press-topdown-v3": ((100, 0), (98, 1)),
+        "dial-turn-v3": ((66, 1), (63, 10)),
+        "handle-pull-side-v3": ((85, 3), (23, 17)),
+    },
+    "medium": {
+        "hammer-v3": ((76, 4), (15, 6)),
+        "coffee-pull-v3": ((87, 3), (34, 7)),
+        "sweep-v3": ((96, 3), (18, 8)),
+    },
+    "hard": {"assembly-v3": ((99, 1), (15, 1)), "push-v3": ((51, 3), (30, 3))},
+    "very hard": {"stick-push-v3": ((97, 4), (63, 3)), "disassemble-v3": ((69, 4), (43, 7))},
+}
+# task -> (group, DP3, Diffusion Policy)
+PUBLISHED = {
+    task: (group, *numbers) for group, tasks in PUBLISHED_BY_GROUP.items() for task, numbers in tasks.items()
+}
+BENCHMARK_TASKS: tuple[str, ...] = tuple(PUBLISHED)

@@ -203,3 +203,15 @@ def test_a_folder_named_metaworld_is_not_taken_for_the_package(tmp_path):
     )
     installed, error = result.stdout.strip().splitlines()[-2:]
     assert installed == "False" and 'pip install -e ".[metaworld]"' in error and "only the folder" in error
+
+
+def test_the_benchmark_tasks_carry_dp3s_published_table():
+    from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS, PUBLISHED, TASKS
+
+    assert len(BENCHMARK_TASKS) == 12 and set(BENCHMARK_TASKS) <= set(TASKS)
+    groups = [PUBLISHED[t][0] for t in BENCHMARK_TASKS]
+    assert groups.count("easy") == 5 and groups.count("very hard") == 2
+    # DP3's appendix table: the means over these 12 tasks (shared/design/metaworld-facts.md).
+    dp3 = sum(PUBLISHED[t][1][0] for t in BENCHMARK_TASKS) / 12
+    diffusion = sum(PUBLISHED[t][2][0] for t in BENCHMARK_TASKS) / 12
+    assert round(dp3, 1) == 85.4 and round(diffusion, 1) == 49.4
