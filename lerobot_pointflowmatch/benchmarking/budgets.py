@@ -249,16 +249,20 @@ BUDGETS["metaworld_ci"] = replace(
     periodic_episodes=1,
 )
 BUDGETS["metaworld"] = Budget(
-    description="DP3's 12 tasks on a 2-core CPU overnight: 10 demos, 512 points, 3 seeds, 50 "
-    "evaluation episodes, the small CPU networks",
+    description="DP3's 12 tasks x 3 seeds for PointFlowMatch (CFM) on a 2-core CPU in a night: 10 "
+    "demos, 512 points, 1000 steps at batch 32, 50 evaluation episodes, 10 periodic evaluations "
+    "of 10 episodes for DP3's statistic, no k sweep (measured with another job on the second "
+    "core: 10 min of training, 5 min for 50 episodes of a task it solves and up to 13 min of one "
+    "it fails, about 1 min per periodic evaluation; 20 to 35 min per task and seed, so about 8 h "
+    "as two processes, one per seed); the other methods and the k sweep: --methods, --ks, --tasks",
     suite="metaworld",
     tasks=METAWORLD_TASKS,
     seeds=(0, 1, 2),
     num_episodes=10,
-    steps=2000,
+    steps=1000,
     batch_size=32,
     eval_episodes=50,
-    ks=(1, 2, 4, 8, 16),
+    ks=(),
     points=512,
     cameras=None,
     image_size=96,
@@ -267,9 +271,9 @@ BUDGETS["metaworld"] = Budget(
     latency_repeats=20,
     pfm_flags=METAWORLD_POLICY_FLAGS,
     diffusion_flags=METAWORLD_DIFFUSION_FLAGS,
-    methods=("pfm_cfm", "pfm_ddim", "random_actions", "expert"),
-    periodic_evals=8,
-    periodic_episodes=20,
+    methods=("pfm_cfm", "random_actions", "expert"),
+    periodic_evals=10,
+    periodic_episodes=10,
 )
 BUDGETS["metaworld_paper"] = replace(
     BUDGETS["metaworld"],
@@ -291,8 +295,10 @@ BUDGETS["metaworld_paper"] = replace(
         "--policy.n_action_steps=3",
         "--policy.crop_shape=[84,84]",
     ),
+    ks=(1, 2, 4, 8, 16),
     methods=None,
     periodic_evals=15,
+    periodic_episodes=20,
 )
 DEFAULT_BUDGET = {"panda": "cpu_long", "metaworld": "metaworld"}
 DEFAULT_RESULTS = {"panda": "docs/RESULTS.md", "metaworld": "docs/RESULTS_metaworld.md"}
