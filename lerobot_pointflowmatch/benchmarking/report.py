@@ -178,6 +178,15 @@ def render_markdown(
         f"time limit {s['episode_length'] or 'the task default'} ticks |",
         f"| k sweep | {', '.join(map(str, ks)) + ' (CFM and DDIM)' if ks else 'none'} |",
         *(
+            [
+                f"| periodic evaluations | {s['periodic_evals']} checkpoints of each PointFlowMatch training "
+                f"(every {s['steps'] // s['periodic_evals']} steps), {s['periodic_episodes']} episodes each "
+                "(for DP3's statistic) |"
+            ]
+            if s.get("periodic_evals")
+            else []
+        ),
+        *(
             [f"| trainings | the demos and checkpoints of `{s['trainings_from']}`, evaluated anew |"]
             if s.get("trainings_from")
             else []
