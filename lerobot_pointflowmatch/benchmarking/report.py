@@ -278,11 +278,13 @@ def render_markdown(
             for seed, entry in sorted(results["runs"].get(t, {}).get(m, {}).items(), key=lambda x: int(x[0])):
                 evals = [("default", entry["main"])] if "main" in entry else []
                 evals += sorted(entry.get("k", {}).items(), key=lambda x: int(x[0]))
+                periodic = sorted(entry.get("periodic", {}).items(), key=lambda x: int(x[0]))
+                evals += [(f"default, checkpoint of step {at}", r) for at, r in periodic]
                 for k, r in evals:
                     k_shown = f"default ({r.get('num_inference_steps')})" if k == "default" else k
                     lines.append(
                         f"| {t} | {m} | {seed} | {k_shown} | {r['success']:.0f} | {r['n_episodes']} | "
-                        f"{number(r['latency_ms'], 1)} | {number(entry.get('train_seconds'), 0)} | "
+                        f"{number(r.get('latency_ms'), 1)} | {number(entry.get('train_seconds'), 0)} | "
                         f"{number(r.get('eval_seconds'), 0)} |"
                     )
     lines += ["", "</details>", ""]
@@ -350,11 +352,12 @@ METAWORLD_NOTES = [
     "the same from our periodic evaluations (the budget's `periodic_evals` checkpoints, "
     "`periodic_episodes` episodes each), so it is the one to hold against the published rows. It "
     "picks the best of several noisy evaluations and so reads higher than a final checkpoint.",
-    "Published rows: DP3's appendix table (Ze et al., *3D Diffusion Policy*, RSS 2024), 3 seeds. They "
-    "were run with DP3's code on Meta-World v2 (mujoco-py, MuJoCo 2.1) with 3000 epochs at batch 128 "
-    "on a GPU; ours runs Meta-World 3.0.0's v3 tasks on MuJoCo 4 with the budget above on this "
-    "machine. Same protocol otherwise: 10 scripted demos, corner2 depth to 512 farthest-point-sampled "
-    "points, horizon 4, 2 observations, 3 executed actions, 200-step episodes that succeed at their "
+    "Published rows: DP3's appendix table (Ze et al., *3D Diffusion Policy*, RSS 2024), 3 seeds. "
+    "They were run with DP3's code and the Meta-World fork it bundles (v2 tasks, on mujoco-py "
+    "2.1.2 and MuJoCo 2.1, per its INSTALL.md), 3000 epochs at batch 128 on a GPU; ours runs "
+    "Meta-World 3.0.0's v3 tasks on MuJoCo 4 with the budget above on this machine. Same "
+    "protocol otherwise: 10 scripted demos, corner2 depth to 512 farthest-point-sampled points, "
+    "horizon 4, 2 observations, 3 executed actions, 200-step episodes that succeed at their "
     "first successful step.",
 ]
 
