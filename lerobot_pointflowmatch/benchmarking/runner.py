@@ -190,7 +190,8 @@ def train_command(
     steps = settings["steps"]
     # With periodic evaluations (DP3's statistic) a PointFlowMatch training keeps a checkpoint
     # every steps / periodic_evals steps (see periodic_steps); otherwise only the last.
-    save_freq = periodic_steps(settings, method)[0] if periodic_steps(settings, method) else steps
+    kept = periodic_steps(settings, method)
+    save_freq = kept[0] if kept else steps
     if method.policy_type == "pointflowmatch":
         policy = [
             "--policy.type=pointflowmatch",
