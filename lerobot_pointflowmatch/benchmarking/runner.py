@@ -355,6 +355,33 @@ def measure_latency(
 
 
 # ----------------------------------------------------------------------------- chance level, expert
+def count_successes(
+    env,
+    suite,
+    rollout: str,
+    episodes: int,
+    first_seed: int,
+    limit: int | None,
+    rng,
+    action_box: tuple | None = None,
+) -> int:
+    """How many of the episodes ``reset(seed=first_seed + i)`` the ``random`` actions (a new one
+    every tick from ``rng``, in the (low, high) ``action_box`` of the suite's
+    :meth:`~Suite.random_action`) or the ``expert`` solve within ``limit`` ticks (None: the
+    env's own), counted at the first successful tick. Physics only, nothing rendered."""
+    inner = env.unwrapped
+    limit = limit or inner.episode_steps
+    successes = 0
+    for episode in range(episodes):
+        env.reset(seed=first_seed + episode)
+        for _ in range(limit):
+            action = suite.random_action(rng, *action_box) if rollout == "random" else inner.expert_action()
+            if inner.advance(action):
+                successes += 1
+                break
+    return successes
+
+
 def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, rollout: str) -> dict:
     """The evaluation episodes driven without a policy: ``random`` actions (the chance level) or
     the task's scripted ``expert`` (the demos' source, on episodes the demos never saw).
@@ -372,19 +399,18 @@ def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, 
     stats = json.loads((data_dir / "meta" / "stats.json").read_text())["action"]
     low, high = np.asarray(stats["min"], dtype=np.float64), np.asarray(stats["max"], dtype=np.float64)
     env = suite.make_env(**evaluation_env(recording, images=False))
-    rng = np.random.default_rng(seed)
     start = time.perf_counter()
     try:
-        inner = env.unwrapped
-        limit = settings["episode_length"] or inner.episode_steps
-        successes = 0
-        for episode in range(settings["eval_episodes"]):
-            env.reset(seed=settings["eval_seed"] + episode)
-            for _ in range(limit):
-                action = suite.random_action(rng, low, high) if rollout == "random" else inner.expert_action()
-                if inner.advance(action):
-                    successes += 1
-                    break
+        successes = count_successes(
+            env,
+            suite,
+            rollout,
+            settings["eval_episodes"],
+            settings["eval_seed"],
+            settings["episode_length"],
+            np.random.default_rng(seed),
+            (low, high),
+        )
     finally:
         env.close()
     return {

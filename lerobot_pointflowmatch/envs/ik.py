@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import HOME_Q, PandaHandles
+from lerobot_pointflowmatch.geometry.rotations import rotation_angle_np
 
 _ROT_Z_PI = np.diag([-1.0, -1.0, 1.0])
 
@@ -42,12 +43,6 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     if s < 1e-12:
         return 2.0 * vec
     return vec * (2.0 * math.atan2(s, quat[0]) / s)
-
-
-def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Geodesic angle (rad) between two (3, 3) rotations."""
-    cos = (np.trace(a.T @ b) - 1.0) / 2.0
-    return float(math.acos(min(1.0, max(-1.0, cos))))
 
 
 @dataclass(frozen=True)
@@ -143,7 +138,7 @@ class DampedLeastSquaresIK:
             rel = current_rot.T @ rot  # in the current TCP frame; its twist about z is joint 7's job
             yaw = math.atan2(rel[1, 0] - rel[0, 1], rel[0, 0] + rel[1, 1])
             within = lo <= q7 + yaw <= hi
-            options.append((not within, rotation_angle(current_rot, rot), flipped, rot))
+            options.append((not within, rotation_angle_np(current_rot, rot), flipped, rot))
         options.sort(key=lambda o: (o[0], o[1]))
         _, _, flipped, rot = options[0]
         return rot, flipped

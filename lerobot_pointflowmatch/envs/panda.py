@@ -67,6 +67,11 @@ JOINT_LIMITS = np.array(
 # Franka's rated joint speeds (rad/s; datasheet: 2.175 for joints 1-4, 2.61 for 5-7). The
 # controller keeps each tick's joint target within this speed of the measured angles.
 JOINT_VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+# The speed at which a commanded TCP target is approached at most (m/s, rad/s), as a deployed
+# policy's Cartesian safety limit. The scripted experts stay under it (at most 0.33 m/s and
+# 88 deg/s at 10 Hz), so it changes only targets that jump: random or dithering actions.
+TCP_SPEED_LIMIT = 0.4
+TCP_TURN_RATE_LIMIT = math.radians(100.0)
 HOME_Q = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4])
 HAND_YAW = -math.pi / 4  # the hand is mounted turned -45 deg about the flange z
 TCP_OFFSET = 0.1034  # fingertip centre beyond the flange

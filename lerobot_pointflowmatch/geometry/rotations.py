@@ -1,7 +1,7 @@
 """Rotation representations of the action layouts' rot6d blocks (:mod:`.layout`): every
 rotation map of the package.
 
-All functions are batched over any leading dimensions. The 6-D representation
+The rot6d maps are batched over any leading dimensions. The 6-D representation
 ("rot6d") is the first two columns of the rotation matrix, column-major:
 ``[R00, R10, R20, R01, R11, R21]`` (Zhou et al., 2019), as in the paper.
 
@@ -10,12 +10,17 @@ The torch maps (the policy, the processor, the objectives) use roma. The ``*_np`
 written out rather than wrapped around roma: the recorded demos depend on them bit for bit, and
 roma's float64 Gram-Schmidt differs from them by up to 8e-15, which the simulator's contacts
 turn into other trajectories (``tests/geometry/test_rotations.py`` holds the two together).
+The angle between two rotations and the bounded turn toward a target (the experts' waypoint
+steps, the controller's turn-rate limit) are numpy on single (3, 3) matrices, for the same code.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import roma
+import torch
 from torch import Tensor
 
 
@@ -107,3 +112,23 @@ def random_rotation_np(rng: np.random.Generator) -> np.ndarray:
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q * np.sign(np.diag(r))
     return q if np.linalg.det(q) > 0 else -q
+
+
+def rotation_angle_np(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad, in [0, pi]) of the rotation between two (3, 3) rotation matrices."""
+    cos = (np.trace(a.T @ b) - 1.0) / 2.0
+    return math.acos(min(1.0, max(-1.0, float(cos))))
+
+
+def rotation_toward_np(current: np.ndarray, target: np.ndarray, max_angle: float) -> np.ndarray:
+    """(3, 3) ``current`` turned toward ``target`` (both (3, 3)) along the shortest geodesic by
+    at most ``max_angle`` rad: ``current Exp(s Log(current^T target))``, s <= 1.
+
+    Through roma's Log and Exp (stable next to angle pi) even when no limit applies: the
+    scripted experts' recorded targets depend on this rounding bit for bit.
+    """
+    rotvec = roma.rotmat_to_rotvec(torch.from_numpy(current.T @ target))
+    angle = float(rotvec.norm())
+    if angle > max_angle:
+        rotvec = rotvec * (max_angle / angle)
+    return current @ roma.rotvec_to_rotmat(rotvec).numpy()

@@ -443,3 +443,24 @@ def test_metaworld_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     commands = [line.split()[0] for line in markdown.splitlines() if line.startswith(("pfm-", "lerobot-"))]
     # cfm: default, k = 1 and its 2 periodic checkpoints; diffusion: default.
     assert commands.count("lerobot-train") == 2 and commands.count("lerobot-eval") == 5
+
+
+def test_count_successes_counts_the_expert_and_not_a_frozen_hand():
+    """The chance level's and the expert row's counter: the expert solves its episodes; random
+    actions in a box of zero width around the start pose (hand still, only the rotation and
+    the gripper random) solve none. Both within the task's time limit, physics only."""
+    import numpy as np
+
+    from lerobot_pointflowmatch.envs.suites import get_suite
+
+    suite = get_suite("panda")
+    env = suite.make_env("open_drawer")
+    try:
+        rng = np.random.default_rng(0)
+        assert runner.count_successes(env, suite, "expert", 2, 0, None, rng) == 2
+        env.reset(seed=0)
+        start = env.unwrapped.sim.agent_pos().astype(np.float64)
+        box = (start, start)
+        assert runner.count_successes(env, suite, "random", 2, 0, 30, rng, box) == 0
+    finally:
+        env.close()

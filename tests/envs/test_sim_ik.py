@@ -9,8 +9,15 @@ from _sim import Sim, top_down
 
 from lerobot_pointflowmatch.envs.controller import PandaController
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
-from lerobot_pointflowmatch.envs.ik import DampedLeastSquaresIK, rotation_angle
-from lerobot_pointflowmatch.envs.panda import HOME_Q, JOINT_LIMITS, JOINT_VELOCITY_LIMITS
+from lerobot_pointflowmatch.envs.ik import DampedLeastSquaresIK
+from lerobot_pointflowmatch.envs.panda import (
+    HOME_Q,
+    JOINT_LIMITS,
+    JOINT_VELOCITY_LIMITS,
+    TCP_SPEED_LIMIT,
+    TCP_TURN_RATE_LIMIT,
+)
+from lerobot_pointflowmatch.geometry.rotations import rotation_angle_np
 
 _HALF_TURN = np.diag([-1.0, -1.0, 1.0])
 
@@ -22,7 +29,7 @@ def _random_top_down_pose(rng: np.random.Generator, base: np.ndarray) -> tuple[n
 
 def _orientation_error(rot: np.ndarray, target: np.ndarray) -> float:
     """Angle to the target or its half-turn twin (the gripper is symmetric)."""
-    return min(rotation_angle(rot, target), rotation_angle(rot, target @ _HALF_TURN))
+    return min(rotation_angle_np(rot, target), rotation_angle_np(rot, target @ _HALF_TURN))
 
 
 def test_ik_reaches_random_top_down_poses_through_physics(empty_sim: Sim):
@@ -34,7 +41,7 @@ def test_ik_reaches_random_top_down_poses_through_physics(empty_sim: Sim):
         empty_sim.reset()
         pos, rot = _random_top_down_pose(rng, empty_sim.scene.robot_base)
         action = make_ee_vector(pos, rot, 1.0)
-        for _ in range(15):  # 1.5 s at 10 Hz
+        for _ in range(30):  # 3 s at 10 Hz: up to 0.6 m and 180 deg at the Cartesian limits
             controller.step(action)
         mujoco.mj_forward(m, d)
         reached_pos, reached_rot = h.tcp_pose(d)
@@ -119,7 +126,9 @@ def test_joint_targets_keep_to_the_rated_speed(empty_sim: Sim, limited: bool):
     """A far target is approached at Franka's joint speeds, one tick's worth per tick."""
     m, d, h = empty_sim.model, empty_sim.data, empty_sim.handles
     limits = JOINT_VELOCITY_LIMITS if limited else None
-    controller = PandaController(m, d, h, control_hz=10.0, joint_velocity_limits=limits)
+    controller = PandaController(  # the Cartesian limits off: this test is the joints'
+        m, d, h, control_hz=10.0, joint_velocity_limits=limits, tcp_speed_limit=None, tcp_turn_rate_limit=None
+    )
     empty_sim.reset()
     goal = empty_sim.scene.robot_base + [0.55, 0.25, 0.1]
     far = make_ee_vector(goal, top_down(1.0), 1.0)
@@ -136,3 +145,34 @@ def test_joint_targets_keep_to_the_rated_speed(empty_sim: Sim, limited: bool):
         controller.step(far)
     reached, _ = h.tcp_pose(d)
     assert np.linalg.norm(reached - goal) < 1e-3
+
+
+def test_tcp_targets_keep_to_the_cartesian_speed_limits(empty_sim: Sim):
+    """A far TCP target is cut to one tick at the speed and turn-rate limits, along the line and
+    the geodesic toward it; a near one passes untouched (the experts' demos depend on that)."""
+    m, d, h = empty_sim.model, empty_sim.data, empty_sim.handles
+    controller = PandaController(m, d, h, control_hz=10.0)
+    empty_sim.reset()
+    now_pos, now_rot = h.tcp_pose(d)
+    far_pos, far_rot = now_pos + [0.3, -0.4, 0.0], top_down(2.5)
+    pos, rot = controller.limit_tcp_target(far_pos, far_rot)
+    assert np.isclose(np.linalg.norm(pos - now_pos), TCP_SPEED_LIMIT * 0.1)
+    assert np.allclose(np.cross(pos - now_pos, far_pos - now_pos), 0.0, atol=1e-12)  # on the line
+    assert np.isclose(rotation_angle_np(now_rot, rot), TCP_TURN_RATE_LIMIT * 0.1)
+    # On the geodesic toward the orientation the IK aims for (the target or its half-turned twin).
+    aim, _ = controller.ik.choose_symmetric_target(far_rot, now_rot, float(h.arm_q(d)[6]))
+    whole = rotation_angle_np(now_rot, aim)
+    assert whole > TCP_TURN_RATE_LIMIT * 0.1
+    assert np.isclose(rotation_angle_np(rot, aim), whole - TCP_TURN_RATE_LIMIT * 0.1)
+
+    near_pos, near_rot = now_pos + [0.01, 0.0, -0.01], now_rot @ top_down(0.05) @ top_down(0.0).T
+    pos, rot = controller.limit_tcp_target(near_pos, near_rot)
+    assert pos is near_pos and rot is near_rot
+
+    unlimited = PandaController(m, d, h, control_hz=10.0, tcp_speed_limit=None, tcp_turn_rate_limit=None)
+    pos, rot = unlimited.limit_tcp_target(far_pos, far_rot)
+    assert pos is far_pos and rot is far_rot
+
+    controller.step(make_ee_vector(far_pos, far_rot, 1.0))  # one tick of physics
+    moved = np.linalg.norm(h.tcp_pose(d)[0] - now_pos)
+    assert moved <= TCP_SPEED_LIMIT * 0.1 * 1.1, moved

@@ -23,6 +23,7 @@ import pytest
 from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE, SceneConfig
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
+from lerobot_pointflowmatch.envs.suites import get_suite
 from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
 from lerobot_pointflowmatch.envs.tasks.articulated import (
     HINGE,
@@ -153,7 +154,6 @@ def test_registered_and_described(case_sim: tuple[Case, TaskSim]):
     assert f"{type(task).__module__}:{type(task).__name__}" == TASKS[case.name]
     assert task.info.name == case.name
     assert task.info.instruction == case.instruction
-    assert 100 <= task.info.max_episode_steps <= 300
     assert (np.array(task.info.workspace.low) < np.array(task.info.workspace.high)).all()
     art = task.articulation  # the threshold is published to the env under a name with its unit
     assert task.info.extra == {f"success_{art.quantity}_{art.unit}": art.success.value}
@@ -312,6 +312,32 @@ def test_flailing_the_wrist_does_not_succeed(case_sim: tuple[Case, TaskSim]):
             assert not sim.is_success(), seed
 
 
+@pytest.mark.slow
+def test_random_actions_rarely_succeed(case_sim: tuple[Case, TaskSim]):
+    """The chance level, as the benchmark's ``random_actions`` measures it: a new random action
+    every tick (xyz uniform in the box the expert's actions span, a uniformly random rotation
+    and opening) solves at most 2 of 40 episodes (5 %). With only the joint speed limit and the
+    earlier time limits it solved 20 to 70 % of them; the Cartesian speed limit, the heavier
+    door hinge and drawer runners and limits of twice the expert's time brought it down."""
+    _, sim = case_sim
+    suite = get_suite("panda")
+    expert_actions = []
+    for seed in range(5):
+        _, actions = expert_rollout(sim, seed)
+        expert_actions.extend(actions)
+    low, high = np.min(expert_actions, axis=0), np.max(expert_actions, axis=0)
+    rng = np.random.default_rng(0)
+    successes = 0
+    for episode in range(40):
+        sim.reset(20_000 + episode)
+        for _ in range(sim.task.info.max_episode_steps):
+            sim.step(suite.random_action(rng, low, high))
+            if sim.is_success():
+                successes += 1
+                break
+    assert successes <= 2, f"{sim.task.info.name}: random actions solved {successes} of 40 episodes"
+
+
 # ---------------------------------------------------------------------- expert
 
 
@@ -320,7 +346,9 @@ def test_expert_succeeds(case_sim: tuple[Case, TaskSim], seed: int):
     case, sim = case_sim
     success, ticks = sim.run_expert(seed)
     assert success, f"{case.name} seed {seed}: joint at {_joint(sim):.4f}"
-    assert ticks < sim.task.info.max_episode_steps
+    # The time limit leaves a policy twice the expert's time, and no more: a longer one only
+    # gives chance (random actions) more tries.
+    assert 2 * ticks <= sim.task.info.max_episode_steps, f"{case.name} seed {seed}: {ticks} ticks"
     success = _declared(sim).success
     assert (_joint(sim) > success.value) if success.above else (_joint(sim) < success.value)
 

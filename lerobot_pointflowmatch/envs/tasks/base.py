@@ -25,11 +25,10 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-import roma
-import torch
 
 from lerobot_pointflowmatch.envs.ee import make_ee_vector
 from lerobot_pointflowmatch.envs.panda import FINGER_MAX, PandaHandles, PandaScene
+from lerobot_pointflowmatch.geometry.rotations import rotation_angle_np, rotation_toward_np
 
 
 @dataclass(frozen=True)
@@ -163,12 +162,12 @@ class WaypointExpert:
             if distance > wp.max_speed:
                 delta = delta * (wp.max_speed / distance)
             self.pos = self.pos + delta
-            self.rot = _turn_toward(self.rot, wp.rot, wp.max_turn)
+            self.rot = rotation_toward_np(self.rot, wp.rot, wp.max_turn)
             self.gripper = wp.gripper
             reached = (
                 np.linalg.norm(wp.pos - self.pos) < 1e-9
                 and np.linalg.norm(wp.pos - tcp_pos) < wp.tolerance
-                and _angle(self.rot, wp.rot) < 1e-6
+                and rotation_angle_np(self.rot, wp.rot) < 1e-6
             )
             if reached:
                 if self.held >= wp.hold:
@@ -177,22 +176,6 @@ class WaypointExpert:
                 else:
                     self.held += 1
         return make_ee_vector(self.pos, self.rot, self.gripper).astype(np.float32)
-
-
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) of the rotation between two (3, 3) rotation matrices."""
-    cos = (np.trace(a.T @ b) - 1.0) / 2.0
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
-
-
-def _turn_toward(current: np.ndarray, target: np.ndarray, max_turn: float) -> np.ndarray:
-    """Rotate the (3, 3) ``current`` toward ``target`` by at most ``max_turn`` rad (geodesic)."""
-    relative = torch.from_numpy(current.T @ target)
-    rotvec = roma.rotmat_to_rotvec(relative)
-    angle = float(rotvec.norm())
-    if angle > max_turn:
-        rotvec = rotvec * (max_turn / angle)
-    return current @ roma.rotvec_to_rotmat(rotvec).numpy()
 
 
 @dataclass

@@ -68,8 +68,10 @@ HINGE_Y = DOOR_WIDTH / 2 + HINGE_GAP  # hinge axis in the frame, on the +y (robo
 
 # --- joint
 MAX_ANGLE = math.radians(100.0)
-HINGE_DAMPING = 1.0  # N m s / rad: the door does not coast far ahead of the fingers
-HINGE_FRICTION = 0.15  # N m of dry friction: the door stays where it is left
+# A heavy-going hinge: a push moves the door about as far as the fingers go, so the hand's
+# chance bumps (random actions) leave it swinging back and forth instead of coasting shut.
+HINGE_DAMPING = 3.0  # N m s / rad
+HINGE_FRICTION = 0.4  # N m of dry friction: the door stays where it is left
 HINGE_ARMATURE = 0.005  # kg m^2
 
 # --- episode randomization
@@ -109,7 +111,7 @@ class CloseDoor(ArticulatedTask):
 
     name = "close_door"
     instruction = "close the door"
-    max_episode_steps = 150
+    max_episode_steps = 80
     workspace = Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35))
     articulation = Articulation(
         root="door_frame",
@@ -148,9 +150,9 @@ class CloseDoor(ArticulatedTask):
             damping=HINGE_DAMPING,
             frictionloss=HINGE_FRICTION,
             armature=HINGE_ARMATURE,
-            # MuJoCo's default soft friction is enough here: the hinge axis is vertical, so
-            # gravity puts no steady torque on it to creep under.
-            stiff_friction=False,
+            # MuJoCo's default soft friction lets the heavy-going hinge creep under a steady
+            # push below its friction (0.15 deg in 0.5 s at half of it): the stiff one holds.
+            stiff_friction=True,
         )
         add_box(
             door,

@@ -112,7 +112,7 @@ class OpenBox(ArticulatedTask):
 
     name = "open_box"
     instruction = "open the box"
-    max_episode_steps = 200
+    max_episode_steps = 150
     workspace = Workspace(low=(0.15, -0.45, 0.74), high=(0.90, 0.45, 1.35))
     articulation = Articulation(
         root="box",

@@ -13,8 +13,8 @@ random yaw), z up. Sizes (m):
   (fixed front panel and a shelf at 0.24-0.255 m) and an open bay above the shelf (a
   bedside-table layout with the drawer on top);
 - drawer (child body ``drawer``) in the bay, on a slide joint along the root's -x
-  (positive = open), range 0 .. ``DRAWER_TRAVEL`` = 0.2 m, damping 8 N s/m (about 1.5 N
-  at a 0.2 m/s pull), frictionloss 1.5 N (it does not roll out on its own), armature
+  (positive = open), range 0 .. ``DRAWER_TRAVEL`` = 0.2 m, damping 24 N s/m (about 5 N
+  at a 0.2 m/s pull), frictionloss 4.5 N (it does not roll out on its own), armature
   0.05 kg. An overlay front panel (31 x 16 x 1.8 cm, 2 mm in front of the carcass) and an
   open-top tray (20 cm deep, 1 cm walls) that keeps 3 mm of clearance from the carcass,
   so drawer and carcass never touch (their contacts are excluded as well: the joint
@@ -86,8 +86,10 @@ STANDOFF_Y = 0.05
 DRAWER_TRAVEL = 0.2
 
 # --- joint dynamics
-DRAWER_DAMPING = 8.0  # N s/m
-DRAWER_FRICTIONLOSS = 1.5  # N
+# Stiff runners: a finger that catches the handle by chance (random actions) and jerks it
+# moves the drawer little, while the expert's steady pinched pull opens it.
+DRAWER_DAMPING = 24.0  # N s/m
+DRAWER_FRICTIONLOSS = 4.5  # N
 DRAWER_ARMATURE = 0.05  # kg (runner inertia); also steadies the light joint
 WOOD_DENSITY = 500.0  # kg/m^3
 
@@ -136,7 +138,7 @@ class OpenDrawer(ArticulatedTask):
 
     name = "open_drawer"
     instruction = "open the drawer"
-    max_episode_steps = 150
+    max_episode_steps = 80
     workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
     articulation = Articulation(
         root="cabinet",
@@ -171,7 +173,7 @@ class OpenDrawer(ArticulatedTask):
             damping=DRAWER_DAMPING,
             frictionloss=DRAWER_FRICTIONLOSS,
             armature=DRAWER_ARMATURE,
-            stiff_friction=True,  # light bumps below the 1.5 N leave the drawer where it is
+            stiff_friction=True,  # light bumps below the 4.5 N leave the drawer where it is
         )
 
         c, wall = CLEARANCE, 0.01

@@ -106,7 +106,7 @@ class UnplugCharger(ArticulatedTask):
 
     name = "unplug_charger"
     instruction = "unplug the charger from the wall"
-    max_episode_steps = 150
+    max_episode_steps = 80
     workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
     articulation = Articulation(
         root="socket_wall",
