@@ -211,15 +211,17 @@ BUDGETS: dict[str, Budget] = {
 # The main job's budget for every method; otherwise the cpu preset.
 BUDGETS["cpu_long"] = replace(
     BUDGETS["cpu"],
-    description="the main job's budget (50 demos, 1000 steps at batch 32), where PointFlowMatch "
-    "reaches 100 % on open_drawer and close_door; for a 2-core CPU over an evening (measured with "
-    "PFM_FAST_DATASET: about 50 min per task as two processes, one per seed, sharing the 2 cores, "
-    "31 of them LeRobot's diffusion; so about 3.5 h for 4 tasks x 2 seeds; --resume continues an "
-    "interrupted run)",
-    seeds=(0, 1),
+    description="the main job's budget (50 demos, 1000 steps at batch 32, where PointFlowMatch "
+    "reaches 98 % on the hardened open_drawer) for every method and parametrization, 3 seeds, 50 "
+    "evaluation episodes per run and per k; on a 2-core CPU this spans several sessions (estimated: "
+    "7 trainings of about 4 min and 36 evaluations of about 1.5 min per task and seed, so about "
+    "85 min per task and seed, 17 h for 4 tasks x 3 seeds as one process; run one process per seed "
+    "into one --output-dir and continue with --resume)",
+    seeds=(0, 1, 2),
     num_episodes=50,
     steps=1000,
     batch_size=32,
+    eval_episodes=50,
 )
 
 

@@ -129,22 +129,19 @@ def test_markdown_table_from_a_results_dict(tmp_path):
 
 
 def test_cpu_long_budget_is_the_main_jobs():
-    """cpu_long trains every method as the README's main job trains PointFlowMatch (where it
-    reaches 100 %), and otherwise matches the cpu preset."""
+    """cpu_long trains and evaluates every method as the README's main job trains and evaluates
+    PointFlowMatch (where it reaches 98 %), over 3 seeds, and otherwise matches the cpu preset."""
     main_job = quickstart.build_parser().parse_args([])
     long, cpu = benchmark_budgets.BUDGETS["cpu_long"], benchmark_budgets.BUDGETS["cpu"]
-    assert (long.num_episodes, long.steps, long.batch_size, long.points) == (
+    assert (long.num_episodes, long.steps, long.batch_size, long.points, long.eval_episodes) == (
         main_job.num_episodes,
         main_job.steps,
         main_job.batch_size,
         main_job.points,
+        main_job.eval_episodes,
     )
-    assert (long.eval_episodes, long.ks, long.diffusion_flags) == (
-        cpu.eval_episodes,
-        cpu.ks,
-        cpu.diffusion_flags,
-    )
-    assert len(long.seeds) >= 2  # a spread over training seeds
+    assert (long.ks, long.diffusion_flags) == (cpu.ks, cpu.diffusion_flags)
+    assert long.eval_episodes >= 50 and len(long.seeds) >= 3  # the issue's: 50 episodes x 3 seeds
 
 
 def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):
