@@ -17,36 +17,28 @@ import pytest
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
 from lerobot_pointflowmatch.envs.panda_env import PandaPointCloudEnv
 from lerobot_pointflowmatch.envs.tasks import TASKS, check_task, make_task, register_task
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    SLIDE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
-)
-from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace
+from lerobot_pointflowmatch.envs.tasks import articulated as declare
+from lerobot_pointflowmatch.envs.tasks.base import TaskInfo, Waypoint, WaypointExpert
 from lerobot_pointflowmatch.envs.tasks.building import add_box
 
 NAME = "slide_block_test"
 RAIL_HALF = (0.08, 0.03, 0.01)  # m
 BLOCK_HALF = (0.025, 0.025, 0.025)  # m
+# The slide is horizontal, so gravity puts no load on it: no stiff friction needed.
+SLIDE_JOINT = declare.PartJoint(
+    "test_slide", declare.SLIDE, "displacement", 0.1, declare.JointDynamics(5.0, 1.0, 0.01, False)
+)
 
 
-class SlideBlock(ArticulatedTask):
+class SlideBlock(declare.ArticulatedTask):
     """Slide a block 5 cm along its rail toward the robot (the geometry of a test, no more)."""
 
-    name = NAME
-    instruction = "slide the block"
-    max_episode_steps = 20
-    workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
-    articulation = Articulation(
-        root="test_rail",
-        joint="test_slide",
-        kind=SLIDE,
-        travel=0.1,
-        quantity="displacement",
-        success=Threshold(0.05, above=True),
-        placement=Placement((0.55, 0.0), 0.03, 0.2),
+    info = TaskInfo(NAME, "slide the block", max_episode_steps=20)  # the default workspace
+    articulation = declare.Articulation(
+        "test_rail",
+        SLIDE_JOINT,
+        declare.Threshold(0.05, above=True),
+        declare.Placement((0.55, 0.0), 0.03, 0.2),
     )
 
     def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
@@ -54,10 +46,7 @@ class SlideBlock(ArticulatedTask):
         block = root.add_body()
         block.name = "test_block"
         block.pos = [0.0, 0.0, 2 * RAIL_HALF[2] + BLOCK_HALF[2] + 0.001]  # 1 mm above the rail
-        # The slide is horizontal, so gravity puts no load on it: no stiff friction needed.
-        self.add_part_joint(
-            block, (-1.0, 0.0, 0.0), damping=5.0, frictionloss=1.0, armature=0.01, stiff_friction=False
-        )
+        self.add_part_joint(block, (-1.0, 0.0, 0.0))
         add_box(block, "test_block_geom", (0.0, 0.0, 0.0), BLOCK_HALF, (0.8, 0.2, 0.2, 1.0))
 
     def make_expert(

@@ -25,14 +25,7 @@ from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intr
 from lerobot_pointflowmatch.envs.sim import TaskSim
 from lerobot_pointflowmatch.envs.suites import get_suite
 from lerobot_pointflowmatch.envs.tasks import TASKS, make_task
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    HINGE,
-    SLIDE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
-)
+from lerobot_pointflowmatch.envs.tasks import articulated as declare
 from lerobot_pointflowmatch.envs.tasks.base import WaypointExpert
 from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d_np, random_rotation_np
 
@@ -140,7 +133,7 @@ def _joint(sim: TaskSim) -> float:
     return sim.task.joint.value(sim.data)
 
 
-def _declared(sim: TaskSim) -> Articulation:
+def _declared(sim: TaskSim) -> declare.Articulation:
     return sim.task.articulation
 
 
@@ -150,28 +143,31 @@ def _declared(sim: TaskSim) -> Articulation:
 def test_registered_and_described(case_sim: tuple[Case, TaskSim]):
     case, _ = case_sim
     task = make_task(case.name)
-    assert isinstance(task, ArticulatedTask)
+    assert isinstance(task, declare.ArticulatedTask)
     assert f"{type(task).__module__}:{type(task).__name__}" == TASKS[case.name]
     assert task.info.name == case.name
     assert task.info.instruction == case.instruction
     assert (np.array(task.info.workspace.low) < np.array(task.info.workspace.high)).all()
     art = task.articulation  # the threshold is published to the env under a name with its unit
-    assert task.info.extra == {f"success_{art.quantity}_{art.unit}": art.success.value}
+    assert task.info.extra == {f"success_{art.joint.quantity}_{art.joint.unit}": art.success.value}
 
 
 def test_object_is_fixed_and_its_part_on_a_damped_limited_joint(case_sim: tuple[Case, TaskSim]):
     _, sim = case_sim
     m, task, art = sim.model, sim.task, _declared(sim)
     root, joint = task.root_id, task.joint
-    assert m.body(art.root).id == root and m.joint(art.joint).id == joint.id
+    assert m.body(art.root).id == root and m.joint(art.joint.name).id == joint.id
     assert m.body_parentid[root] == 0 and m.body_jntnum[root] == 0  # fixed to the world
     assert m.body_parentid[m.jnt_bodyid[joint.id]] == root  # the moving part hangs off the root
     assert m.jnt_bodyid[joint.id] == task.part_id and m.body_jntnum[task.part_id] == 1
-    assert m.jnt_type[joint.id] == art.kind and m.jnt_limited[joint.id]
-    np.testing.assert_array_equal(m.jnt_range[joint.id], [0.0, art.travel])
-    assert 0.0 <= art.start[0] <= art.start[1] <= art.travel
-    assert 0.0 < art.success.value < art.travel
-    assert m.dof_damping[joint.dof_adr] > 0 and m.dof_frictionloss[joint.dof_adr] > 0
+    assert m.jnt_type[joint.id] == art.joint.kind and m.jnt_limited[joint.id]
+    np.testing.assert_array_equal(m.jnt_range[joint.id], [0.0, art.joint.travel])
+    assert 0.0 <= art.start[0] <= art.start[1] <= art.joint.travel
+    assert 0.0 < art.success.value < art.joint.travel
+    dynamics = art.joint.dynamics  # the declared dynamics are the model's
+    assert m.dof_damping[joint.dof_adr] == dynamics.damping > 0
+    assert m.dof_frictionloss[joint.dof_adr] == dynamics.frictionloss > 0
+    assert m.dof_armature[joint.dof_adr] == dynamics.armature
     for g in range(m.ngeom):  # primitives the cameras see (depth clouds need group 0 geoms)
         if m.body_rootid[m.geom_bodyid[g]] == root:
             assert m.geom_group[g] == 0 and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH
@@ -260,7 +256,7 @@ def test_object_in_workspace_on_the_table_and_in_reach(case_sim: tuple[Case, Tas
         sim.reset(seed)
         x, y, _ = case.point(sim)
         assert case.reach[0] < x < case.reach[1] and abs(y) < case.reach[2], seed
-        for q in (_joint(sim), 0.0, _declared(sim).travel):  # as reset, and at both joint limits
+        for q in (_joint(sim), 0.0, _declared(sim).joint.travel):  # as reset, and at both joint limits
             sim.data.qpos[sim.task.joint.qpos_adr] = q
             mujoco.mj_forward(sim.model, sim.data)
             corners = _object_corners(sim)
@@ -372,20 +368,26 @@ def test_expert_actions_are_smooth_and_the_task_stays_solved(case_sim: tuple[Cas
 
 
 def test_threshold_sides():
-    above, below = Threshold(0.1, above=True), Threshold(0.1, above=False)
+    above, below = declare.Threshold(0.1, above=True), declare.Threshold(0.1, above=False)
     assert above.reached(0.11) and not above.reached(0.1) and not above.reached(0.09)
     assert below.reached(0.09) and not below.reached(0.1) and not below.reached(0.11)
 
 
 def test_placement_is_relative_to_the_robot_base():
-    assert Placement((0.5, -0.1), 0.02, 0.1).nominal(np.array([0.25, 0.5, 0.75])) == (0.75, 0.4)
+    assert declare.Placement((0.5, -0.1), 0.02, 0.1).nominal(np.array([0.25, 0.5, 0.75])) == (0.75, 0.4)
+
+
+_DYNAMICS = declare.JointDynamics(damping=1.0, frictionloss=1.0, armature=0.01, stiff_friction=True)
 
 
 @pytest.mark.parametrize(
     "change, error",
     [
-        ({"kind": mujoco.mjtJoint.mjJNT_BALL}, "SLIDE or HINGE"),
-        ({"success": Threshold(0.3, above=True)}, "outside"),  # beyond the travel
+        (
+            {"joint": declare.PartJoint("j", mujoco.mjtJoint.mjJNT_BALL, "opening", 0.2, _DYNAMICS)},
+            "SLIDE or HINGE",
+        ),
+        ({"success": declare.Threshold(0.3, above=True)}, "outside"),  # beyond the travel
         ({"start": (0.0, 0.25)}, "outside"),
         ({"start": (0.06, 0.08)}, "already meets"),  # it would start solved
     ],
@@ -393,14 +395,12 @@ def test_placement_is_relative_to_the_robot_base():
 def test_inconsistent_declarations_are_refused(change: dict, error: str):
     declared = {
         "root": "r",
-        "joint": "j",
-        "kind": SLIDE,
-        "travel": 0.2,
-        "quantity": "opening",
-        "success": Threshold(0.05, above=True),
-        "placement": Placement((0.5, 0.0), 0.02, 0.1),
+        "joint": declare.PartJoint("j", declare.SLIDE, "opening", 0.2, _DYNAMICS),
+        "success": declare.Threshold(0.05, above=True),
+        "placement": declare.Placement((0.5, 0.0), 0.02, 0.1),
     }
-    Articulation(**declared)  # consistent
+    declare.Articulation(**declared)  # consistent
     with pytest.raises(ValueError, match=error):
-        Articulation(**(declared | change))
-    assert Articulation(**(declared | {"kind": HINGE})).unit == "rad"
+        declare.Articulation(**(declared | change))
+    assert declare.PartJoint("j", declare.HINGE, "angle", 1.0, _DYNAMICS).unit == "rad"
+    assert declared["joint"].unit == "m" and declared["joint"].limits == (0.0, 0.2)

@@ -1,12 +1,14 @@
 """The shape every task here shares: one object, one joint, a success threshold on it.
 
-An :class:`ArticulatedTask` declares, in an :class:`Articulation`, the object's root body
-(fixed to the world), the one joint of its moving part, the joint's travel, the range the
-joint is reset into, the success threshold and on which side of it success lies, and where
-the root is placed (:class:`Placement`, always relative to the robot base). From these it
-implements :meth:`~.base.Task.bind`, :meth:`~.base.Task.reset`,
-:meth:`~.base.Task.is_success` and the measured joint value once; a task then writes only
-its geometry (:meth:`ArticulatedTask.build_object`), its expert
+An :class:`ArticulatedTask` declares its :class:`~.base.TaskInfo` (name, instruction, time
+limit, workspace) and, in an :class:`Articulation`, the object's root body (fixed to the
+world), the one joint of its moving part (:class:`PartJoint`: kind, what its value measures,
+travel and :class:`JointDynamics`), the range the joint is reset into, the success threshold
+and on which side of it success lies, and where the root is placed (:class:`Placement`,
+always relative to the robot base). From these it implements :meth:`~.base.Task.bind`,
+:meth:`~.base.Task.reset`, :meth:`~.base.Task.is_success`, the joint itself
+(:meth:`ArticulatedTask.add_part_joint`) and the measured joint value once; a task then writes
+only its geometry (:meth:`ArticulatedTask.build_object`), its expert
 (:meth:`~.base.Task.make_expert`) and its declarations.
 
 Joint values are in the joint's units: m for a slide, rad for a hinge. The lower joint
@@ -17,14 +19,14 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaScene
-from lerobot_pointflowmatch.envs.tasks.base import Task, TaskInfo, Workspace
+from lerobot_pointflowmatch.envs.tasks.base import Task, TaskInfo
 from lerobot_pointflowmatch.envs.tasks.building import JointRef, add_joint, add_root, randomize_root_pose
 
 SLIDE = mujoco.mjtJoint.mjJNT_SLIDE
@@ -63,43 +65,41 @@ class Threshold:
 
 
 @dataclass(frozen=True)
-class Articulation:
-    """The declarations of a single-articulation task (joint values in m or rad).
+class JointDynamics:
+    """A joint's passive dynamics, in its units (:func:`~.building.add_joint` applies them).
 
     Attributes:
-        root: name of the object's root body, fixed to the world.
-        joint: name of the one joint; it moves a child body of the root (the moving part).
-        kind: ``SLIDE`` or ``HINGE``.
-        travel: the upper joint limit (the lower one is 0).
-        quantity: what the joint value measures (``opening``, ``angle``); with the unit it
-            names the threshold in ``TaskInfo.extra`` (``success_<quantity>_<unit>``).
-        success: the threshold and its side.
-        placement: the root's seeded pose.
-        start: (low, high) range the joint is reset into, uniformly; a single value
-            (low == high) draws nothing from the episode's rng.
+        damping: viscous damping (N s/m for a slide, N m s/rad for a hinge).
+        frictionloss: dry friction (N or N m).
+        armature: added inertia (kg or kg m^2); it also steadies a light joint.
+        stiff_friction: a stiff friction constraint instead of MuJoCo's soft one, which lets a
+            joint creep under a steady load below its friction.
     """
 
-    root: str
-    joint: str
-    kind: mujoco.mjtJoint
-    travel: float
-    quantity: str
-    success: Threshold
-    placement: Placement
-    start: tuple[float, float] = (0.0, 0.0)
+    damping: float
+    frictionloss: float
+    armature: float
+    stiff_friction: bool
 
-    def __post_init__(self) -> None:
-        # A declaration that contradicts itself would make a task that starts solved or
-        # can never be solved; say so when the module is imported, not as a 0 % benchmark.
-        if int(self.kind) not in _UNITS:
-            raise ValueError(f"{self.joint}: kind must be SLIDE or HINGE, got {self.kind!r}.")
-        if not 0.0 < self.success.value < self.travel:
-            raise ValueError(f"{self.joint}: threshold {self.success.value} outside (0, {self.travel}).")
-        low, high = self.start
-        if not 0.0 <= low <= high <= self.travel:
-            raise ValueError(f"{self.joint}: start {self.start} outside [0, {self.travel}].")
-        if self.success.reached(low) or self.success.reached(high):
-            raise ValueError(f"{self.joint}: start {self.start} already meets {self.success}.")
+
+@dataclass(frozen=True)
+class PartJoint:
+    """The moving part's one joint.
+
+    Attributes:
+        name: the joint's name in the model.
+        kind: ``SLIDE`` or ``HINGE``.
+        quantity: what its value measures (``opening``, ``angle``); with the unit it names the
+            threshold in ``TaskInfo.extra`` (``success_<quantity>_<unit>``).
+        travel: the upper joint limit, m or rad (the lower one is 0).
+        dynamics: its damping, friction and armature.
+    """
+
+    name: str
+    kind: mujoco.mjtJoint
+    quantity: str
+    travel: float
+    dynamics: JointDynamics
 
     @property
     def unit(self) -> str:
@@ -110,6 +110,40 @@ class Articulation:
     def limits(self) -> tuple[float, float]:
         """(low, high) joint range: (0, travel)."""
         return (0.0, self.travel)
+
+
+@dataclass(frozen=True)
+class Articulation:
+    """The declarations of a single-articulation task (joint values in m or rad).
+
+    Attributes:
+        root: name of the object's root body, fixed to the world.
+        joint: the one joint; it moves a child body of the root (the moving part).
+        success: the threshold and its side.
+        placement: the root's seeded pose.
+        start: (low, high) range the joint is reset into, uniformly; a single value
+            (low == high) draws nothing from the episode's rng.
+    """
+
+    root: str
+    joint: PartJoint
+    success: Threshold
+    placement: Placement
+    start: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        # A declaration that contradicts itself would make a task that starts solved or
+        # can never be solved; say so when the module is imported, not as a 0 % benchmark.
+        joint = self.joint
+        if int(joint.kind) not in _UNITS:
+            raise ValueError(f"{joint.name}: kind must be SLIDE or HINGE, got {joint.kind!r}.")
+        if not 0.0 < self.success.value < joint.travel:
+            raise ValueError(f"{joint.name}: threshold {self.success.value} outside (0, {joint.travel}).")
+        low, high = self.start
+        if not 0.0 <= low <= high <= joint.travel:
+            raise ValueError(f"{joint.name}: start {self.start} outside [0, {joint.travel}].")
+        if self.success.reached(low) or self.success.reached(high):
+            raise ValueError(f"{joint.name}: start {self.start} already meets {self.success}.")
 
 
 class ArticulatedTask(Task):
@@ -124,21 +158,13 @@ class ArticulatedTask(Task):
     and ``initial_value`` (the joint's reset value).
     """
 
-    name: ClassVar[str]
-    instruction: ClassVar[str]
-    max_episode_steps: ClassVar[int]
-    workspace: ClassVar[Workspace]  # world frame
+    info: TaskInfo  # declared without ``extra``: the instance adds the threshold there
     articulation: ClassVar[Articulation]
 
     def __init__(self) -> None:
         art = self.articulation
-        self.info = TaskInfo(
-            name=self.name,
-            instruction=self.instruction,
-            max_episode_steps=self.max_episode_steps,
-            workspace=self.workspace,
-            extra={f"success_{art.quantity}_{art.unit}": art.success.value},
-        )
+        threshold = {f"success_{art.joint.quantity}_{art.joint.unit}": art.success.value}
+        self.info = replace(type(self).info, extra=threshold)
         self.nominal_xy = art.placement.xy  # world (m); build sets it from the robot base
         self.root_id = -1
         self.part_id = -1
@@ -158,45 +184,34 @@ class ArticulatedTask(Task):
         """Add the object's parts to ``root`` (its frame: origin on the table top, z up, x
         away from the robot at zero yaw), the moving part's joint through :meth:`add_part_joint`."""
 
-    def add_part_joint(
-        self,
-        body: mujoco.MjsBody,
-        axis: Sequence[float],
-        *,
-        damping: float,
-        frictionloss: float,
-        armature: float,
-        stiff_friction: bool,
-    ) -> mujoco.MjsJoint:
-        """Add the declared joint (name, kind, range) to the moving part ``body``.
-
-        ``axis`` (3,) is in the body's frame, positive motion along / about it; the
-        dynamics are :func:`~.building.add_joint`'s.
-        """
-        art = self.articulation
+    def add_part_joint(self, body: mujoco.MjsBody, axis: Sequence[float]) -> mujoco.MjsJoint:
+        """Add the declared joint (name, kind, range, dynamics) to the moving part ``body``;
+        ``axis`` (3,) is in the body's frame, positive motion along / about it."""
+        joint = self.articulation.joint
+        dynamics = joint.dynamics
         return add_joint(
             body,
-            art.joint,
-            art.kind,
+            joint.name,
+            joint.kind,
             axis,
-            art.limits,
-            damping=damping,
-            frictionloss=frictionloss,
-            armature=armature,
-            stiff_friction=stiff_friction,
+            joint.limits,
+            damping=dynamics.damping,
+            frictionloss=dynamics.frictionloss,
+            armature=dynamics.armature,
+            stiff_friction=dynamics.stiff_friction,
         )
 
     def bind(self, model: mujoco.MjModel) -> None:
         art = self.articulation
         self.root_id = model.body(art.root).id
-        self.joint = JointRef.lookup(model, art.joint)
+        self.joint = JointRef.lookup(model, art.joint.name)
         self.part_id = int(model.jnt_bodyid[self.joint.id])
         # The declarations must describe the geometry that was built, or the success rule
         # would read some other joint, or one of another kind (m against rad).
-        if int(model.jnt_type[self.joint.id]) != int(art.kind):
-            raise ValueError(f"{art.joint} is not a {art.kind!r} joint in the built model.")
+        if int(model.jnt_type[self.joint.id]) != int(art.joint.kind):
+            raise ValueError(f"{art.joint.name} is not a {art.joint.kind!r} joint in the built model.")
         if model.body_parentid[self.part_id] != self.root_id:
-            raise ValueError(f"{art.joint} does not move a child body of {art.root!r}.")
+            raise ValueError(f"{art.joint.name} does not move a child body of {art.root!r}.")
 
     # ------------------------------------------------------------------ episode
 

@@ -42,6 +42,10 @@ class Workspace:
     high: tuple[float, float, float]
 
 
+# The table in front of the robot, from its top (z 0.74 m) to 0.6 m above it: the default crop.
+TABLE_WORKSPACE = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
+
+
 def yaw_quat(yaw: float) -> np.ndarray:
     """(4,) MuJoCo quaternion (w, x, y, z) of a rotation by ``yaw`` about world z."""
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
@@ -185,7 +189,7 @@ class TaskInfo:
     name: str
     instruction: str
     max_episode_steps: int
-    workspace: Workspace
+    workspace: Workspace = TABLE_WORKSPACE
     extra: dict = field(default_factory=dict)
 
 

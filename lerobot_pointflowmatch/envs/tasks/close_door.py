@@ -9,8 +9,8 @@ at the hinge post. Closed (angle 0), the panel lies in the frame plane facing th
 (its robot-side face normal is the frame's -x). A positive angle swings the free edge
 TOWARD the robot (the hinge axis is the frame's -z), so at reset the door sticks out
 from the hinge post toward the arm and its robot-side face turns to face sideways (+y of
-the frame). The hinge has viscous damping and dry friction (``HINGE_DAMPING``,
-``HINGE_FRICTION``), so the door moves smoothly when pushed and stays where it is left;
+the frame). The hinge has viscous damping and dry friction (``HEAVY_HINGE``), so the door moves
+about as far as it is pushed and stays where it is left;
 the joint range [0, ``MAX_ANGLE``] stops it at closed and fully open. Door and frame are
 kept a few mm apart everywhere (they would collide: the frame is welded to the world); the
 joint limit is the stop.
@@ -21,9 +21,9 @@ hinge at ``y = HINGE_Y``.
 
 Episode
 -------
-The frame is placed at ``FRAME_XY`` from the robot base +- ``POS_NOISE`` with a yaw of
-+- ``YAW_NOISE``; the door starts open at an angle drawn from ``OPEN_RANGE``. Success: the
-hinge angle is below ``SUCCESS_ANGLE`` (10 deg from closed).
+The frame is placed as ``PLACEMENT`` says (0.6 m ahead of the robot base, +- 5 cm, +- 15 deg
+of yaw); the door starts open at an angle drawn from ``OPEN_RANGE``. Success: the hinge angle
+is below ``SUCCESS`` (10 deg from closed).
 
 Expert
 ------
@@ -45,14 +45,14 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    HINGE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
+from lerobot_pointflowmatch.envs.tasks import articulated as art
+from lerobot_pointflowmatch.envs.tasks.base import (
+    TaskInfo,
+    Waypoint,
+    WaypointExpert,
+    Workspace,
+    topdown_rotation,
 )
-from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, topdown_rotation
 from lerobot_pointflowmatch.envs.tasks.building import add_box, add_geom
 
 # --- geometry (m)
@@ -70,16 +70,19 @@ HINGE_Y = DOOR_WIDTH / 2 + HINGE_GAP  # hinge axis in the frame, on the +y (robo
 MAX_ANGLE = math.radians(100.0)
 # A heavy-going hinge: a push moves the door about as far as the fingers go, so the hand's
 # chance bumps (random actions) leave it swinging back and forth instead of coasting shut.
-HINGE_DAMPING = 3.0  # N m s / rad
-HINGE_FRICTION = 0.4  # N m of dry friction: the door stays where it is left
-HINGE_ARMATURE = 0.005  # kg m^2
+# Damping 3 N m s/rad, dry friction 0.4 N m (the door stays where it is left), armature
+# 0.005 kg m^2. Stiff friction: MuJoCo's soft one lets this hinge creep under a steady push
+# below its friction (0.15 deg in 0.5 s at half of it).
+HEAVY_HINGE = art.JointDynamics(damping=3.0, frictionloss=0.4, armature=0.005, stiff_friction=True)
+DOOR_HINGE = art.PartJoint("door_hinge", art.HINGE, "angle", MAX_ANGLE, HEAVY_HINGE)
 
 # --- episode randomization
-FRAME_XY = (0.60, 0.0)  # nominal frame origin, relative to the robot base
-POS_NOISE = 0.05  # +- m in x and y
-YAW_NOISE = math.radians(15.0)  # +- rad about z
+# The frame origin 0.6 m ahead of the robot base, +- 5 cm in x and y, +- 15 deg of yaw; the
+# door open 50 to 80 deg; success below 10 deg.
+PLACEMENT = art.Placement(xy=(0.60, 0.0), xy_range=0.05, yaw_range=math.radians(15.0))
 OPEN_RANGE = (math.radians(50.0), math.radians(80.0))
-SUCCESS_ANGLE = math.radians(10.0)
+SUCCESS = art.Threshold(math.radians(10.0), above=False)
+WORKSPACE = Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35))  # world frame
 
 # --- expert
 PUSH_RADIUS = 0.20  # contact point distance from the hinge axis along the panel (m)
@@ -106,25 +109,11 @@ def _frame_dirs(frame_rot: np.ndarray, angle: float) -> tuple[np.ndarray, np.nda
     return u, n
 
 
-class CloseDoor(ArticulatedTask):
+class CloseDoor(art.ArticulatedTask):
     """Push a door on a vertical hinge from open (50-80 deg) to closed (< 10 deg)."""
 
-    name = "close_door"
-    instruction = "close the door"
-    max_episode_steps = 80
-    workspace = Workspace(low=(0.10, -0.45, 0.74), high=(0.95, 0.45, 1.35))
-    articulation = Articulation(
-        root="door_frame",
-        joint="door_hinge",
-        kind=HINGE,
-        travel=MAX_ANGLE,
-        quantity="angle",
-        success=Threshold(SUCCESS_ANGLE, above=False),
-        placement=Placement(FRAME_XY, POS_NOISE, YAW_NOISE),
-        start=OPEN_RANGE,
-    )
-
-    # ------------------------------------------------------------------ model
+    info = TaskInfo("close_door", "close the door", max_episode_steps=80, workspace=WORKSPACE)
+    articulation = art.Articulation("door_frame", DOOR_HINGE, SUCCESS, PLACEMENT, start=OPEN_RANGE)
 
     def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         frame_rgba = [0.35, 0.25, 0.18, 1.0]
@@ -144,16 +133,7 @@ class CloseDoor(ArticulatedTask):
         door = root.add_body()
         door.name = "door"
         door.pos = [0.0, HINGE_Y, DOOR_LIFT]  # on the hinge axis, at the panel's bottom
-        self.add_part_joint(
-            door,
-            (0.0, 0.0, -1.0),  # positive angle swings the free edge toward the robot (-x)
-            damping=HINGE_DAMPING,
-            frictionloss=HINGE_FRICTION,
-            armature=HINGE_ARMATURE,
-            # MuJoCo's default soft friction lets the heavy-going hinge creep under a steady
-            # push below its friction (0.15 deg in 0.5 s at half of it): the stiff one holds.
-            stiff_friction=True,
-        )
+        self.add_part_joint(door, (0.0, 0.0, -1.0))  # positive angle: the free edge toward the robot (-x)
         add_box(
             door,
             "door_panel",

@@ -17,8 +17,8 @@ back top edge, in the plane of the lid's underside; a positive angle lifts the f
 
 Episode
 -------
-The box is placed at ``BOX_XY`` from the robot base +- ``POS_NOISE`` with a yaw of +-
-``YAW_NOISE``, lid closed. Success: the lid angle exceeds ``SUCCESS_ANGLE`` (90 deg, past
+The box is placed as ``PLACEMENT`` says (0.5 m ahead of the robot base, +- 5 cm, +- 20 deg
+of yaw), lid closed. Success: the lid angle exceeds ``SUCCESS`` (90 deg, past
 vertical; RLBench's current ``open_box`` uses the same pi / 2).
 
 Expert
@@ -48,14 +48,14 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    HINGE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
+from lerobot_pointflowmatch.envs.tasks import articulated as art
+from lerobot_pointflowmatch.envs.tasks.base import (
+    TaskInfo,
+    Waypoint,
+    WaypointExpert,
+    Workspace,
+    topdown_rotation,
 )
-from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, topdown_rotation
 from lerobot_pointflowmatch.envs.tasks.building import add_box
 
 # --- geometry (m)
@@ -71,15 +71,16 @@ HANDLE_MASS = 0.02
 
 # --- joint
 MAX_ANGLE = 2.0  # rad (115 deg): the back stop
-HINGE_DAMPING = 0.2  # N m s / rad
 HINGE_FRICTION = 0.3  # N m, above the lid's largest weight torque (0.22 N m): a stiff hinge
-HINGE_ARMATURE = 0.002  # kg m^2
+# Stiff friction: the lid's weight loads the hinge at every open angle (N m s/rad, N m, kg m^2).
+STIFF_HINGE = art.JointDynamics(damping=0.2, frictionloss=HINGE_FRICTION, armature=0.002, stiff_friction=True)
+LID_HINGE = art.PartJoint("box_hinge", art.HINGE, "angle", MAX_ANGLE, STIFF_HINGE)
 
 # --- episode randomization
-BOX_XY = (0.50, 0.0)  # nominal box origin, relative to the robot base
-POS_NOISE = 0.05  # +- m in x and y
-YAW_NOISE = math.radians(20.0)
-SUCCESS_ANGLE = math.pi / 2
+# The box origin 0.5 m ahead of the robot base, +- 5 cm in x and y, +- 20 deg of yaw.
+PLACEMENT = art.Placement(xy=(0.50, 0.0), xy_range=0.05, yaw_range=math.radians(20.0))
+WORKSPACE = Workspace(low=(0.15, -0.45, 0.74), high=(0.90, 0.45, 1.35))  # world frame
+SUCCESS = art.Threshold(math.pi / 2, above=True)  # lid angle (rad): past vertical
 
 # --- expert
 GRASP_ABOVE_HANDLE = 0.004  # TCP above the handle's centre: the fingertips stay clear of the lid
@@ -107,24 +108,11 @@ def _rot_y(angle: float) -> np.ndarray:
 _GRASP_IN_LID = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-class OpenBox(ArticulatedTask):
+class OpenBox(art.ArticulatedTask):
     """Open a box lid on a back hinge from closed to past vertical (> 90 deg)."""
 
-    name = "open_box"
-    instruction = "open the box"
-    max_episode_steps = 150
-    workspace = Workspace(low=(0.15, -0.45, 0.74), high=(0.90, 0.45, 1.35))
-    articulation = Articulation(
-        root="box",
-        joint="box_hinge",
-        kind=HINGE,
-        travel=MAX_ANGLE,
-        quantity="angle",
-        success=Threshold(SUCCESS_ANGLE, above=True),
-        placement=Placement(BOX_XY, POS_NOISE, YAW_NOISE),
-    )
-
-    # ------------------------------------------------------------------ model
+    info = TaskInfo("open_box", "open the box", max_episode_steps=150, workspace=WORKSPACE)
+    articulation = art.Articulation("box", LID_HINGE, SUCCESS, PLACEMENT)
 
     def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         wall_rgba = [0.55, 0.38, 0.22, 1.0]
@@ -140,14 +128,7 @@ class OpenBox(ArticulatedTask):
         lid = root.add_body()
         lid.name = "box_lid"
         lid.pos = [dx, 0.0, h + LID_GAP]  # on the hinge axis: back edge of the lid's underside
-        self.add_part_joint(
-            lid,
-            (0.0, 1.0, 0.0),  # positive angle lifts the front edge (toward -x) up
-            damping=HINGE_DAMPING,
-            frictionloss=HINGE_FRICTION,
-            armature=HINGE_ARMATURE,
-            stiff_friction=True,  # the lid's weight loads the hinge at every open angle
-        )
+        self.add_part_joint(lid, (0.0, 1.0, 0.0))  # positive angle lifts the front edge (toward -x) up
         lid_center, lid_half = (-dx, 0.0, LID_THICKNESS / 2), (dx, dy, LID_THICKNESS / 2)
         add_box(lid, "box_lid", lid_center, lid_half, [0.72, 0.52, 0.3, 1.0], mass=LID_MASS)
         hx, hy, hz = HANDLE_SIZE

@@ -23,7 +23,7 @@ random yaw), z up. Sizes (m):
   standoffs, its axis ``HANDLE_STANDOFF`` = 5.5 cm in front of the drawer front and
   ``HANDLE_HEIGHT`` = 0.33 m above the table (site ``drawer_handle`` at its centre).
 
-Success: the drawer is open by more than ``SUCCESS_OPENING`` = 0.12 m (60 % of its travel,
+Success: the drawer is open by more than ``SUCCESS`` = 0.12 m (60 % of its travel,
 enough to reach into it), read from the slide joint.
 
 Expert
@@ -52,14 +52,13 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    SLIDE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
+from lerobot_pointflowmatch.envs.tasks import articulated as art
+from lerobot_pointflowmatch.envs.tasks.base import (
+    TaskInfo,
+    Waypoint,
+    WaypointExpert,
+    pinch_and_pull,
 )
-from lerobot_pointflowmatch.envs.tasks.base import Waypoint, WaypointExpert, Workspace, pinch_and_pull
 from lerobot_pointflowmatch.envs.tasks.building import (
     add_box_between,
     add_segment,
@@ -84,23 +83,22 @@ HANDLE_RADIUS = 0.01
 HANDLE_HALF_LENGTH = 0.065
 STANDOFF_Y = 0.05
 DRAWER_TRAVEL = 0.2
+WOOD_DENSITY = 500.0  # kg/m^3
 
 # --- joint dynamics
 # Stiff runners: a finger that catches the handle by chance (random actions) and jerks it
 # moves the drawer little, while the expert's steady pinched pull opens it.
-DRAWER_DAMPING = 24.0  # N s/m
-DRAWER_FRICTIONLOSS = 4.5  # N
-DRAWER_ARMATURE = 0.05  # kg (runner inertia); also steadies the light joint
-WOOD_DENSITY = 500.0  # kg/m^3
+# Damping 24 N s/m, dry friction 4.5 N (stiff: light bumps below it leave the drawer where it
+# is), armature 0.05 kg (runner inertia; it also steadies the light joint).
+RUNNERS = art.JointDynamics(damping=24.0, frictionloss=4.5, armature=0.05, stiff_friction=True)
+DRAWER_SLIDE = art.PartJoint("drawer_slide", art.SLIDE, "opening", DRAWER_TRAVEL, RUNNERS)
 
 # --- randomization (world frame, relative to the robot base): the handle then sits at
 # x 0.50-0.59 m closed and 0.36-0.45 m pulled, |y| < 0.1 m, within the tilted grasp's reach.
-NOMINAL_XY = (0.74, 0.0)
-XY_RANGE = 0.04  # +- m
-YAW_RANGE = math.radians(15.0)  # +- rad
+PLACEMENT = art.Placement(xy=(0.74, 0.0), xy_range=0.04, yaw_range=math.radians(15.0))  # m, +- m, +- rad
 
 # --- task / expert
-SUCCESS_OPENING = 0.12  # m
+SUCCESS = art.Threshold(0.12, above=True)  # m of opening
 PULL_TARGET = 0.15  # m, what the expert pulls to (margin over the threshold)
 APPROACH_PITCH = math.radians(45.0)  # below horizontal
 PREGRASP_DISTANCE = 0.10  # m before the bar, along the approach axis
@@ -133,24 +131,11 @@ def tilted_grasp_rotation(inward: np.ndarray, pitch: float) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
-class OpenDrawer(ArticulatedTask):
+class OpenDrawer(art.ArticulatedTask):
     """Pull a cabinet drawer open by its handle (see the module docstring)."""
 
-    name = "open_drawer"
-    instruction = "open the drawer"
-    max_episode_steps = 80
-    workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
-    articulation = Articulation(
-        root="cabinet",
-        joint="drawer_slide",
-        kind=SLIDE,
-        travel=DRAWER_TRAVEL,
-        quantity="opening",
-        success=Threshold(SUCCESS_OPENING, above=True),
-        placement=Placement(NOMINAL_XY, XY_RANGE, YAW_RANGE),
-    )
-
-    # ------------------------------------------------------------------ model
+    info = TaskInfo("open_drawer", "open the drawer", max_episode_steps=80)
+    articulation = art.Articulation("cabinet", DRAWER_SLIDE, SUCCESS, PLACEMENT)
 
     def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         d, w, h, t = CABINET_DEPTH / 2, CABINET_WIDTH / 2, CABINET_HEIGHT, PANEL
@@ -167,14 +152,7 @@ class OpenDrawer(ArticulatedTask):
 
         drawer = root.add_body()
         drawer.name = "drawer"
-        self.add_part_joint(
-            drawer,
-            (-1.0, 0.0, 0.0),  # out of the front: positive opening
-            damping=DRAWER_DAMPING,
-            frictionloss=DRAWER_FRICTIONLOSS,
-            armature=DRAWER_ARMATURE,
-            stiff_friction=True,  # light bumps below the 4.5 N leave the drawer where it is
-        )
+        self.add_part_joint(drawer, (-1.0, 0.0, 0.0))  # out of the front: positive opening
 
         c, wall = CLEARANCE, 0.01
         inner_w = w - t - c  # tray's outer half width

@@ -24,7 +24,7 @@ A slide joint is a simplification of a free plug: once out, the charger stays on
 socket's axis (it cannot drop or turn), and the socket's grip does not fade as the pins
 come out. Gravity acts across the joint, so it cannot pull the charger out.
 
-Success: the charger is out by more than ``SUCCESS_DISPLACEMENT`` = 0.05 m (further than
+Success: the charger is out by more than ``SUCCESS`` = 0.05 m (further than
 the pins are long, 1.6 cm, with a wide margin), read from the slide joint.
 
 Expert: a top-down grasp. The charger sticks out of a vertical face 0.12 m above the
@@ -44,17 +44,11 @@ import mujoco
 import numpy as np
 
 from lerobot_pointflowmatch.envs.panda import PandaHandles, PandaScene
-from lerobot_pointflowmatch.envs.tasks.articulated import (
-    SLIDE,
-    ArticulatedTask,
-    Articulation,
-    Placement,
-    Threshold,
-)
+from lerobot_pointflowmatch.envs.tasks import articulated as art
 from lerobot_pointflowmatch.envs.tasks.base import (
+    TaskInfo,
     Waypoint,
     WaypointExpert,
-    Workspace,
     pinch_and_pull,
     topdown_rotation,
 )
@@ -73,22 +67,22 @@ CHARGER_GAP = 0.001  # between the inserted charger and the faceplate
 PIN_LENGTH = 0.016
 PIN_Y = 0.009
 PLUG_TRAVEL = 0.15
+CHARGER_DENSITY = 800.0  # kg/m^3
 GRASP_OFFSET = 0.005  # grasp point: this far from the charger's centre towards its front
 
 # --- joint dynamics
+# The socket's grip (stiff friction) holds the plug until a real pull; the armature steadies
+# the light joint.
 PLUG_FRICTIONLOSS = 6.0  # N
-PLUG_DAMPING = 10.0  # N s/m
-PLUG_ARMATURE = 0.01  # kg; steadies the light joint
-CHARGER_DENSITY = 800.0  # kg/m^3
+SOCKET_GRIP = art.JointDynamics(10.0, PLUG_FRICTIONLOSS, armature=0.01, stiff_friction=True)  # N s/m, N, kg
+CHARGER_SLIDE = art.PartJoint("charger_slide", art.SLIDE, "displacement", PLUG_TRAVEL, SOCKET_GRIP)
 
 # --- randomization (world frame, relative to the robot base): the grasp point then sits
 # at x 0.54-0.63 m, |y| < 0.06 m.
-NOMINAL_XY = (0.66, 0.0)
-XY_RANGE = 0.04  # +- m
-YAW_RANGE = math.radians(15.0)  # +- rad
+PLACEMENT = art.Placement(xy=(0.66, 0.0), xy_range=0.04, yaw_range=math.radians(15.0))  # m, +- m, +- rad
 
 # --- task / expert
-SUCCESS_DISPLACEMENT = 0.05  # m
+SUCCESS = art.Threshold(0.05, above=True)  # m pulled out
 PULL_TARGET = 0.085  # m, what the expert pulls to (margin over the threshold)
 PREGRASP_HEIGHT = 0.10  # m above the grasp point
 LIFT = 0.08  # m, up after releasing
@@ -101,24 +95,11 @@ _CHARGER = (0.15, 0.16, 0.18, 1.0)
 _PIN = (0.8, 0.7, 0.3, 1.0)
 
 
-class UnplugCharger(ArticulatedTask):
+class UnplugCharger(art.ArticulatedTask):
     """Pull a charger out of a wall socket (see the module docstring)."""
 
-    name = "unplug_charger"
-    instruction = "unplug the charger from the wall"
-    max_episode_steps = 80
-    workspace = Workspace(low=(0.05, -0.45, 0.74), high=(1.0, 0.45, 1.35))
-    articulation = Articulation(
-        root="socket_wall",
-        joint="charger_slide",
-        kind=SLIDE,
-        travel=PLUG_TRAVEL,
-        quantity="displacement",
-        success=Threshold(SUCCESS_DISPLACEMENT, above=True),
-        placement=Placement(NOMINAL_XY, XY_RANGE, YAW_RANGE),
-    )
-
-    # ------------------------------------------------------------------ model
+    info = TaskInfo("unplug_charger", "unplug the charger from the wall", max_episode_steps=80)
+    articulation = art.Articulation("socket_wall", CHARGER_SLIDE, SUCCESS, PLACEMENT)
 
     def build_object(self, scene: PandaScene, root: mujoco.MjsBody) -> None:
         t, h = WALL_THICKNESS / 2, SOCKET_HEIGHT
@@ -146,14 +127,7 @@ class UnplugCharger(ArticulatedTask):
         charger = root.add_body()
         charger.name = "charger"
         charger.pos = [face - CHARGER_GAP - CHARGER_HALF[0], 0.0, h]
-        self.add_part_joint(
-            charger,
-            (-1.0, 0.0, 0.0),  # out of the socket: positive displacement
-            damping=PLUG_DAMPING,
-            frictionloss=PLUG_FRICTIONLOSS,
-            armature=PLUG_ARMATURE,
-            stiff_friction=True,  # the socket's grip holds the plug until a real pull
-        )
+        self.add_part_joint(charger, (-1.0, 0.0, 0.0))  # out of the socket: positive displacement
 
         body = add_box(charger, "charger_body", (0, 0, 0), CHARGER_HALF, _CHARGER, density=CHARGER_DENSITY)
         body.friction = [1.0, 0.01, 0.001]
