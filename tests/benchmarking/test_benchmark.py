@@ -461,3 +461,56 @@ def test_count_successes_counts_the_expert_and_not_a_frozen_hand():
         assert runner.count_successes(env, suite, "random", 2, 0, 30, rng, box) == 0
     finally:
         env.close()
+
+
+def test_the_paper_claims_section_reads_paired_differences():
+    """Each claim row: both methods' success, their paired difference over (task, seed) runs with
+    a t interval, and a verdict that follows it; both parametrizations; the largest k swept
+    stands for the paper's k = 50."""
+    results = fake_results()  # 2 tasks x 2 seeds, k swept 1, 2, 4
+
+    def put(method: str, k, values: list[float]) -> None:
+        cells = [(t, s) for t in TASKS for s in ("0", "1")]
+        for (task, seed), value in zip(cells, values, strict=True):
+            entry = results["runs"][task][method][seed]
+            (entry["main"] if k == "default" else entry["k"][str(k)])["success"] = value
+
+    put("pfm_cfm_velocity", 1, [60, 62, 58, 64])  # CFM far ahead at k = 1: holds
+    put("pfm_ddim", 1, [20, 18, 22, 20])
+    put("pfm_cfm_velocity", 2, [40, 50, 30, 44])  # at k = 2: the same, not shown
+    put("pfm_ddim", 2, [40, 50, 30, 44])
+    put("pfm_cfm_velocity", 4, [50, 52, 48, 51])  # k = 4 stands for k = 50: within 10 points
+    put("pfm_ddim", 4, [49, 53, 47, 50])
+    put("pfm_cfm", 4, [90, 92, 88, 90])  # clean chunk: DDIM far behind, "matches" does not hold
+    put("pfm_ddim_sample", 4, [40, 42, 38, 40])
+    markdown = benchmark_report.render_markdown(results)
+    assert "## The paper's claims" in markdown
+    rows = {(r[0], r[1].split(":")[0]): r for r in table_rows(markdown, "(")}
+
+    k1 = rows[("(b) CFM far ahead of DDIM at k = 1 (paper: 36.8 vs 19.4)", "paper's")]
+    assert k1[1] == "paper's: CFM / velocity vs DDIM / noise" and k1[2] == "1"
+    assert (
+        k1[3] == "61.0 ± 2.8" and k1[4] == "20.0 ± 1.4"
+    )  # per seed the tasks' mean (59, 63), then over seeds
+    assert k1[5].startswith("+41.0 (") and k1[5].endswith(", 4)") and k1[6] == "holds"
+    k2 = rows[("(b) CFM far ahead of DDIM at k = 2 (paper: 61.9 vs 13.5)", "paper's")]
+    assert k2[5] == "+0.0 (+0.0 to +0.0, 4)" and k2[6].startswith("not shown")
+    most = rows[("(b) CFM matches DDIM with many steps (paper: 67.8 vs 68.0 at k = 50)", "paper's")]
+    assert most[2] == "4 (largest run)" and most[6] == "holds (within 10 points)"
+    clean = rows[("(b) CFM matches DDIM with many steps (paper: 67.8 vs 68.0 at k = 50)", "clean chunk")]
+    assert clean[1] == "clean chunk: CFM / clean chunk vs DDIM / clean chunk"
+    assert clean[5].startswith("+50.0") and clean[6] == "does not hold: the first ahead"
+    # The t interval: differences (1, -1, 1, 1), mean 0.5, sd 1, t(3) = 3.18, so +-3.18 / sqrt(4).
+    assert most[5] == "+0.5 (-1.1 to +2.1, 4)"
+    assert ("(c) Euclidean CFM matches CFM on SO(3) (paper: 67.8 vs 67.4)", "paper's") in rows
+
+
+def test_claim_verdicts():
+    verdict = benchmark_report.verdict
+    assert verdict("equal", -4.0, 6.0).startswith("holds")
+    assert verdict("equal", 12.0, 30.0) == "does not hold: the first ahead"
+    assert verdict("equal", -30.0, -12.0) == "does not hold: the second ahead"
+    assert verdict("equal", -3.0, 15.0).startswith("undecided")
+    assert verdict("ahead", 0.5, 9.0) == "holds"
+    assert verdict("ahead", -9.0, -0.5) == "does not hold: the second ahead"
+    assert verdict("ahead", -2.0, 9.0).startswith("not shown")
