@@ -224,6 +224,20 @@ BUDGETS["cpu_long"] = replace(
     eval_episodes=50,
 )
 
+# Whether the paper's parametrizations and the SO(3) flow trail CFM / clean chunk for lack of
+# training (issue: they sit near chance at 1000 steps): the same, 4x longer, on two tasks.
+BUDGETS["cpu_long_x4"] = replace(
+    BUDGETS["cpu_long"],
+    description="cpu_long trained 4x longer (4000 steps at batch 32, the cosine schedule stretched "
+    "with it) on open_drawer and close_door, for the methods that trail CFM / clean chunk there, "
+    "evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated: about 18 min per "
+    "training, so about 8 h for 2 tasks x 3 seeds x 4 methods on 2 cores as one process per seed)",
+    tasks=("open_drawer", "close_door"),
+    steps=4000,
+    ks=(),
+    methods=("pfm_cfm", "pfm_cfm_velocity", "pfm_ddim", "pfm_cfm_so3", "random_actions"),
+)
+
 
 # Meta-World as DP3 runs it (Ze et al., 2024; shared/design/metaworld-facts.md): 10 demos, DP3's
 # cloud (corner2, 512 points), horizon 4 with 2 observations and 3 executed actions, 200-step
