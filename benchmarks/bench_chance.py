@@ -32,18 +32,10 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def expert_box(env, episodes: int) -> tuple[np.ndarray, np.ndarray, int]:
+def expert_box(env, suite, episodes: int) -> tuple[np.ndarray, np.ndarray, int]:
     """(low, high) of the expert's actions over ``episodes`` episodes, and how many it solved."""
-    inner = env.unwrapped
-    actions, solved = [], 0
-    for episode in range(episodes):
-        env.reset(seed=1000 + episode)
-        for _ in range(inner.episode_steps):
-            action = inner.expert_action()
-            actions.append(np.asarray(action, dtype=np.float64))
-            if inner.advance(action):
-                solved += 1
-                break
+    actions: list = []
+    solved = count_successes(env, suite, "expert", episodes, 1000, None, None, taken=actions)
     return np.min(actions, axis=0), np.max(actions, axis=0), solved
 
 
@@ -64,7 +56,7 @@ def main() -> None:
         env = suite.make_env(task)
         start = time.perf_counter()
         try:
-            low, high, solved = expert_box(env, args.expert_episodes)
+            low, high, solved = expert_box(env, suite, args.expert_episodes)
             rng = np.random.default_rng(0)
             random_successes = count_successes(
                 env, suite, "random", args.episodes, 20_000, None, rng, (low, high)

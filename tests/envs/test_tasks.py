@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from lerobot_pointflowmatch.benchmarking.runner import count_successes
 from lerobot_pointflowmatch.envs.panda import ROBOT_CONTYPE, SceneConfig
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
 from lerobot_pointflowmatch.envs.sim import TaskSim
@@ -310,28 +311,23 @@ def test_flailing_the_wrist_does_not_succeed(case_sim: tuple[Case, TaskSim]):
 
 @pytest.mark.slow
 def test_random_actions_rarely_succeed(case_sim: tuple[Case, TaskSim]):
-    """The chance level, as the benchmark's ``random_actions`` measures it: a new random action
-    every tick (xyz uniform in the box the expert's actions span, a uniformly random rotation
-    and opening) solves at most 2 of 40 episodes (5 %). With only the joint speed limit and the
-    earlier time limits it solved 20 to 70 % of them; the Cartesian speed limit, the heavier
-    door hinge and drawer runners and limits of twice the expert's time brought it down."""
-    _, sim = case_sim
+    """The chance level, measured by the benchmark's own counter: a new random action every tick
+    (xyz uniform in the box the expert's actions span, a uniformly random rotation and opening)
+    solves at most 2 of 40 episodes (5 %). With only the joint speed limit and the earlier time
+    limits it solved 20 to 70 % of them; the Cartesian speed limit, the heavier door hinge and
+    drawer runners and limits of twice the expert's time brought it down."""
+    case, _ = case_sim
     suite = get_suite("panda")
-    expert_actions = []
-    for seed in range(5):
-        _, actions = expert_rollout(sim, seed)
-        expert_actions.extend(actions)
-    low, high = np.min(expert_actions, axis=0), np.max(expert_actions, axis=0)
-    rng = np.random.default_rng(0)
-    successes = 0
-    for episode in range(40):
-        sim.reset(20_000 + episode)
-        for _ in range(sim.task.info.max_episode_steps):
-            sim.step(suite.random_action(rng, low, high))
-            if sim.is_success():
-                successes += 1
-                break
-    assert successes <= 2, f"{sim.task.info.name}: random actions solved {successes} of 40 episodes"
+    env = suite.make_env(case.name)
+    try:
+        expert_actions: list = []
+        count_successes(env, suite, "expert", 5, 0, None, None, taken=expert_actions)
+        box = (np.min(expert_actions, axis=0), np.max(expert_actions, axis=0))
+        rng = np.random.default_rng(0)
+        successes = count_successes(env, suite, "random", 40, 20_000, None, rng, box)
+    finally:
+        env.close()
+    assert successes <= 2, f"{case.name}: random actions solved {successes} of 40 episodes"
 
 
 # ---------------------------------------------------------------------- expert
