@@ -108,6 +108,28 @@ def test_seeded_and_fps_sampling_are_deterministic():
     assert torch.equal(pc.sample_points(points, valid, 64, "fps"), pc.sample_points(points, valid, 64, "fps"))
 
 
+def test_fps_on_the_cpu_picks_what_the_batched_torch_path_picks():
+    # The CPU path (NumPy, per cloud) and the batched one (torch, any device) must agree index
+    # for index, ties included (the grid cloud is full of equal distances).
+    generator = torch.Generator().manual_seed(0)
+    grid = torch.stack(torch.meshgrid(*[torch.arange(6.0)] * 3, indexing="ij"), -1).reshape(1, -1, 3)
+    clouds = [
+        (torch.randn(3, 2000, 3, generator=generator), torch.rand(3, 2000, generator=generator) > 0.3),
+        (grid, torch.ones(1, grid.shape[1], dtype=torch.bool)),
+        (
+            torch.randn(2, 40, 3, generator=generator),
+            torch.arange(40)[None].expand(2, -1) < torch.tensor([[5], [40]]),
+        ),
+    ]
+    for xyz, valid in clouds:
+        cpu = pc._farthest_point_order_numpy(xyz, valid, 64)
+        batched = pc._farthest_point_order_batched(xyz, valid, 64)
+        count = valid.sum(-1).clamp(max=64)
+        for row in range(len(xyz)):  # picks past a cloud's valid points are arbitrary
+            assert torch.equal(cpu[row, : count[row]], batched[row, : count[row]])
+            assert valid[row, cpu[row]].all()
+
+
 def test_fps_spreads_points_more_evenly_than_random():
     points, valid = coloured_cloud(batch=1, n=3000)
 
