@@ -133,6 +133,14 @@ def run_cli(
     return result
 
 
+def video_frames(path: Path | str) -> list[np.ndarray]:
+    """The (H, W, 3) uint8 frames of an evaluation video."""
+    import av
+
+    with av.open(str(path)) as video:
+        return [frame.to_ndarray(format="rgb24") for frame in video.decode(video=0)]
+
+
 def check_eval_info(
     out: Path, n_episodes: int, frame_shape: tuple[int, int, int], min_frames: int = 2
 ) -> None:
@@ -140,16 +148,13 @@ def check_eval_info(
     playable videos of at least ``min_frames`` ``frame_shape`` frames in which something moved."""
     import json
 
-    import av
-
     result = json.loads((out / "eval_info.json").read_text())
     overall = result["overall"]
     assert overall["n_episodes"] == n_episodes and 0.0 <= overall["pc_success"] <= 100.0
     successes = result["per_task"][0]["metrics"]["successes"]
     assert len(successes) == n_episodes and all(isinstance(s, bool) for s in successes)
     assert overall["video_paths"] and all(Path(p).exists() for p in overall["video_paths"])
-    with av.open(overall["video_paths"][0]) as video:
-        frames = [frame.to_ndarray(format="rgb24") for frame in video.decode(video=0)]
+    frames = video_frames(overall["video_paths"][0])
     assert len(frames) >= min_frames and frames[0].shape == frame_shape
     assert not np.array_equal(frames[0], frames[-1])  # the arm moved
 

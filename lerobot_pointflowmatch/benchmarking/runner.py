@@ -37,6 +37,8 @@ from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, cloud_argv
 from lerobot_pointflowmatch.envs.suites import get_suite
 
 LATENCY_FILE = "latency.json"
+# lerobot-eval writes videos of its first 10 episodes (fixed, on every supported line).
+LEROBOT_EVAL_VIDEOS = 10
 
 
 def resolve_settings(args: argparse.Namespace) -> dict:
@@ -275,6 +277,8 @@ def eval_command(
         *([f"--env.episode_length={length}"] if length else []),
         f"--eval.n_episodes={episodes or settings['eval_episodes']}",
         "--eval.batch_size=1",
+        # lerobot-eval keeps the videos of its first 10 episodes; the env renders no others.
+        f"--env.video_episodes={LEROBOT_EVAL_VIDEOS}",
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
     ]

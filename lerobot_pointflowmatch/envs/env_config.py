@@ -51,6 +51,10 @@ class PointCloudEnvConfig(EnvConfig):
     render_mode: str = "rgb_array"
     video_height: int = 256
     video_width: int = 256
+    # Episodes (from the env's creation) whose video frames are rendered; later ones get a black
+    # frame. lerobot-eval keeps the videos of its first 10 episodes, so 10 saves the rest of
+    # the rendering (a third of a Meta-World step on the CPU). None: every episode.
+    video_episodes: int | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -94,6 +98,7 @@ class PointCloudEnvConfig(EnvConfig):
             "cloud_key": compat.ENV_CLOUD_KEY,
             "video_size": (self.video_height, self.video_width),
             "video_in_observation": compat.VIDEO_FROM_OBSERVATION,
+            "video_episodes": self.video_episodes,
             **self.suite_gym_kwargs(),
         }
 

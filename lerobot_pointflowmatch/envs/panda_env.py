@@ -40,7 +40,7 @@ from gymnasium import spaces
 from lerobot_pointflowmatch.envs import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.panda import SceneConfig
-from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
+from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer, black_frame, check_video_episodes
 from lerobot_pointflowmatch.envs.sim import TaskSim
 from lerobot_pointflowmatch.envs.spaces import pointcloud_observation_space
 from lerobot_pointflowmatch.geometry import pointcloud as pc
@@ -66,6 +66,9 @@ class PandaPointCloudEnv(gym.Env):
         video_size: (height, width) of its frames.
         video_in_observation: also return its frame in ``pixels`` every step (LeRobot 0.7's
             lerobot-eval records videos from the observation, not from ``render()``).
+        video_episodes: render the video frame in the first this many episodes after the env is
+            made only; later ones get a black frame of the same size, which costs nothing
+            (lerobot-eval keeps the videos of its first 10 episodes). None: every episode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -83,6 +86,7 @@ class PandaPointCloudEnv(gym.Env):
         video_camera: str = VIDEO_CAMERA,
         video_size: tuple[int, int] = (256, 256),
         video_in_observation: bool = False,
+        video_episodes: int | None = None,
         **cloud_fields: Any,
     ):
         super().__init__()
@@ -98,6 +102,7 @@ class PandaPointCloudEnv(gym.Env):
             raise ValueError(
                 f"video_camera {video_camera!r} is also an image camera; pick another for the video."
             )
+        check_video_episodes(video_episodes)
         if not float(control_hz).is_integer():
             raise ValueError(f"control_hz must be a whole number of actions per second, got {control_hz}.")
         self.sim = TaskSim(task, scene_config, control_hz=control_hz)
@@ -115,6 +120,8 @@ class PandaPointCloudEnv(gym.Env):
         self.render_mode = render_mode
         self.cloud_key = cloud_key
         self.video_camera, self.video_in_observation = video_camera, video_in_observation
+        self.video_size, self.video_episodes = tuple(video_size), video_episodes
+        self._episodes = 0  # started since the env was made (video_episodes counts them)
         self.metadata = {**self.metadata, "render_fps": int(control_hz)}
         workspace = self.sim.task.info.workspace
         crop_low, crop_high = np.array(workspace.low), np.array(workspace.high)
@@ -160,6 +167,7 @@ class PandaPointCloudEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._episodes += 1
         scene_seed = int(self.np_random.integers(2**31))
         self._torch_rng.manual_seed(int(self.np_random.integers(2**31)))
         self.sim.reset(scene_seed)
@@ -203,6 +211,8 @@ class PandaPointCloudEnv(gym.Env):
     def render(self):
         if self._video_renderer is None:
             return None
+        if self.video_episodes is not None and self._episodes > self.video_episodes:
+            return black_frame(self.video_size)
         return self._video_renderer.render(self.sim.data)[self.video_camera].rgb
 
     def close(self):

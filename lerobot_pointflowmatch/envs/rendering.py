@@ -140,6 +140,18 @@ def depth_to_world_points(
     return p_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
 
 
+def check_video_episodes(video_episodes: int | None) -> None:
+    """An env's ``video_episodes``: None (every episode's video) or a count >= 0."""
+    if video_episodes is not None and (isinstance(video_episodes, bool) or int(video_episodes) < 0):
+        raise ValueError(f"video_episodes must be None or a count >= 0, got {video_episodes!r}.")
+
+
+def black_frame(size: tuple[int, int]) -> np.ndarray:
+    """(H, W, 3) uint8 zeros: the video frame of an episode past an env's ``video_episodes``
+    (the observation keeps its keys and shapes; rendering it would cost a third of a step)."""
+    return np.zeros((*size, 3), dtype=np.uint8)
+
+
 class MultiCameraRenderer:
     """Renders RGB + metric depth from several cameras of one model, one pass per camera.
 

@@ -45,6 +45,7 @@ NOT_OBSERVATION = (
     "video_camera",
     "video_size",
     "video_in_observation",
+    "video_episodes",
     "cloud",
     "cloud_fields",
 )

@@ -163,6 +163,27 @@ def test_video_frames_in_the_observation_come_first():
         PandaPointCloudEnv(TASK, control_hz=7.5)
 
 
+def test_video_frames_past_video_episodes_are_black():
+    env = PandaPointCloudEnv(
+        TASK, cameras=("front",), num_points=32, video_size=(48, 64), video_in_observation=True,
+        video_episodes=1,
+    )  # fmt: skip
+    try:
+        first, _ = env.reset(seed=0)
+        assert first["pixels"][env.video_camera].max() > 0  # episode 1 is rendered
+        for _ in range(2):  # episodes 2 and 3: black, same keys, shape and dtype
+            obs, _ = env.reset(seed=0)
+            frame = obs["pixels"][env.video_camera]
+            assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and not frame.any()
+            assert not env.render().any() and env.observation_space.contains(obs)
+            np.testing.assert_array_equal(obs["pointcloud"], first["pointcloud"])  # the rest is as before
+    finally:
+        env.close()
+    for bad in (-1, True):
+        with pytest.raises(ValueError, match="video_episodes"):
+            PandaPointCloudEnv(TASK, video_episodes=bad)
+
+
 def test_unknown_task_names_the_choices():
     with pytest.raises(ValueError, match="open_drawer"):
         PandaPointCloudEnv("fold_laundry")

@@ -9,7 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from policy_helpers import check_eval_info
+from policy_helpers import check_eval_info, video_frames
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.cli import console_script
@@ -54,11 +54,14 @@ def test_record_train_and_lerobot_eval(tmp_path):
         [console_script("lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=panda_pointcloud",
          f"--env.task={TASK}", f"--env.cloud.num_points={N_POINTS}",
          "--env.cloud.cameras=[front,left_shoulder]", "--env.episode_length=15", "--eval.n_episodes=2",
-         "--eval.batch_size=1", "--policy.device=cpu",
+         "--eval.batch_size=1", "--policy.device=cpu", "--env.video_episodes=1",
          f"--output_dir={out}"],
         tmp_path,
     )  # fmt: skip
     check_eval_info(out, 2, (256, 256, 3))  # the video camera's 256 px frames, one per step
+    # The env counts episodes as lerobot-eval does: its second video is past video_episodes.
+    second = video_frames(sorted((out / "videos").rglob("eval_episode_1.mp4"))[0])
+    assert len(second) >= 2 and max(frame.max() for frame in second) < 16  # black, up to the codec
 
 
 def test_lerobot_train_periodic_evaluation_in_the_simulator(tmp_path):

@@ -50,7 +50,7 @@ from lerobot_pointflowmatch.envs.metaworld import defaults
 from lerobot_pointflowmatch.envs.metaworld.compat import import_metaworld
 from lerobot_pointflowmatch.envs.metaworld.defaults import MetaWorldCloudSettings
 from lerobot_pointflowmatch.envs.metaworld.tasks import INSTRUCTIONS, canonical_task, expert_class_name
-from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
+from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer, black_frame, check_video_episodes
 from lerobot_pointflowmatch.envs.spaces import pointcloud_observation_space
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
@@ -80,6 +80,9 @@ class MetaWorldPointCloudEnv(gym.Env):
         cloud_key: the observation key of the point cloud.
         video_size: (height, width) of the video frames.
         video_in_observation: also return the video frame in ``pixels`` every step.
+        video_episodes: render the video frame in the first this many episodes after the env is
+            made only; later ones get a black frame of the same size, which costs nothing
+            (lerobot-eval keeps the videos of its first 10 episodes). None: every episode.
         camera_pos: where ``corner2`` is moved (world frame, metres), DP3's by default; None
             keeps Meta-World's.
         video_camera: the camera of ``render()`` and of the video frames.
@@ -101,6 +104,7 @@ class MetaWorldPointCloudEnv(gym.Env):
         cloud_key: str = "pointcloud",
         video_size: tuple[int, int] = (256, 256),
         video_in_observation: bool = False,
+        video_episodes: int | None = None,
         camera_pos: Sequence[float] | None = defaults.DP3_CAMERA_POS,
         video_camera: str = defaults.CLOUD_CAMERA,
         crop_boxes: Sequence[tuple[Sequence[float], Sequence[float]]] = defaults.CROP_BOXES,
@@ -129,6 +133,9 @@ class MetaWorldPointCloudEnv(gym.Env):
         self.render_mode = render_mode
         self.cloud_key = cloud_key
         self.video_camera, self.video_in_observation = video_camera, video_in_observation
+        check_video_episodes(video_episodes)
+        self.video_size, self.video_episodes = tuple(video_size), video_episodes
+        self._episodes = 0  # started since the env was made (video_episodes counts them)
         self.image_cameras = tuple(image_cameras)
 
         # The task's env without Meta-World's renderer (ours renders depth and video), its task
@@ -207,6 +214,7 @@ class MetaWorldPointCloudEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._episodes += 1
         # Meta-World draws the placement from its own generator, which only seed() sets. A given
         # seed goes to it unchanged (the scene DP3 and LeRobot's Meta-World env get for it);
         # without one, the next seed comes from this env's generator.
@@ -249,6 +257,8 @@ class MetaWorldPointCloudEnv(gym.Env):
         """(H, W, 3) uint8 frame of the video camera, right side up (None without a renderer)."""
         if self._video_renderer is None:
             return None
+        if self.video_episodes is not None and self._episodes > self.video_episodes:
+            return black_frame(self.video_size)
         self._sync_kinematics()
         return self._upright_rgb(
             self._video_renderer.render(self._mw.data)[self.video_camera], self.video_camera

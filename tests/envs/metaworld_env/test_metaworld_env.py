@@ -369,6 +369,24 @@ def test_video_frames_in_the_observation(drawer):
         MetaWorldPointCloudEnv("drawer-open", cloud_key="agent_pos")
 
 
+def test_video_frames_past_video_episodes_are_black():
+    env = MetaWorldPointCloudEnv(
+        "drawer-open", num_points=32, video_size=(48, 64), video_in_observation=True, video_episodes=2
+    )
+    try:
+        for _ in range(2):
+            obs, _ = env.reset(seed=0)
+            assert obs["pixels"]["corner2"].any()
+        obs, _ = env.reset(seed=0)  # episode 3
+        frame = obs["pixels"]["corner2"]
+        assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and not frame.any()
+        assert not env.render().any() and env.observation_space.contains(obs)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="video_episodes"):
+        MetaWorldPointCloudEnv("drawer-open", video_episodes=-2)
+
+
 def test_a_mapping_of_cloud_settings_fills_in_the_metaworld_defaults():
     env = MetaWorldPointCloudEnv("reach", cloud={"num_points": 48}, render_mode=None)
     try:
