@@ -291,6 +291,22 @@ BUDGETS["metaworld"] = Budget(
     periodic_evals=10,
     periodic_episodes=10,
 )
+# The methods study (issue: DDIM, the image baseline and every parametrization on at least 4
+# tasks, k swept for each): the metaworld budget's trainings on one task of each difficulty
+# group from easy to hard, into the metaworld run's --output-dir (--resume), whose CFM
+# trainings it re-uses; its report (docs/RESULTS_metaworld.md) then has a table of its own.
+BUDGETS["metaworld_methods"] = replace(
+    BUDGETS["metaworld"],
+    description="the metaworld budget for every method and parametrization on drawer-open (easy), "
+    "hammer (medium), assembly and push (hard), k swept 1 to 16 for each PointFlowMatch objective "
+    "and parametrization, 3 seeds x 50 episodes; run into the metaworld run's --output-dir with "
+    "--resume, which re-uses its CFM trainings (estimated on 2 cores: 4 new trainings of about 12 "
+    "min, 30 periodic evaluations of about 40 s, 23 evaluations of 2 to 6 min per task and seed, so "
+    "about 2.5 h per task and seed, 30 h for 4 tasks x 3 seeds as one process)",
+    tasks=("drawer-open-v3", "hammer-v3", "assembly-v3", "push-v3"),
+    ks=(1, 2, 4, 8, 16),
+    methods=None,
+)
 BUDGETS["metaworld_paper"] = replace(
     BUDGETS["metaworld"],
     description="DP3's budget (batch 128 for about 3000 epochs of 10 demos) with PointFlowMatch's "

@@ -168,11 +168,13 @@ def claim_value(entry: dict, k: int | str) -> float | None:
     return main_value(entry) if k == "default" else k_value(entry, k, "success")
 
 
-def paired_difference(results: dict, a: str, b: str, k: int | str) -> tuple[float, float, float, int] | None:
-    """Mean of success(a) - success(b) over the (task, seed) runs both have at ``k``, with its 95 %
-    interval (Student's t over those pairs) and their number; None without two pairs."""
+def paired_difference(
+    results: dict, tasks: list[str], a: str, b: str, k: int | str
+) -> tuple[float, float, float, int] | None:
+    """Mean of success(a) - success(b) over the (task, seed) runs on ``tasks`` both have at ``k``,
+    with its 95 % interval (Student's t over those pairs) and their number; None without two pairs."""
     diffs = []
-    for task in results["settings"]["tasks"]:
+    for task in tasks:
         runs = results["runs"].get(task, {})
         for seed, entry in runs.get(a, {}).items():
             va, vb = claim_value(entry, k), claim_value(runs.get(b, {}).get(seed, {}), k)
@@ -201,12 +203,11 @@ def verdict(relation: str, low: float, high: float) -> str:
     return "not shown (no difference beyond the noise)"
 
 
-def claims_section(results: dict) -> list[str]:
+def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
     """``## The paper's claims``: each claim under the paper's parametrization (CFM and CFM on
     SO(3) predict the velocity, DDIM the noise) and with both predicting the clean chunk, from
-    the runs that have both methods; empty when no claim has two pairs of runs."""
-    s = results["settings"]
-    ks = s["ks"]
+    the runs on ``tasks`` that have both methods, at the ``ks`` swept; empty when no claim has two
+    pairs of runs."""
     rows = []
     for claim in PAPER_CLAIMS:
         k = max(ks) if claim.k == "most" and ks else claim.k
@@ -217,13 +218,12 @@ def claims_section(results: dict) -> list[str]:
                 continue
             a = method_of(claim.a, PARAMETRIZATIONS[claim.a][index])
             b = method_of(claim.b, PARAMETRIZATIONS[claim.b][index])
-            diff = paired_difference(results, a, b, k) if a and b else None
+            diff = paired_difference(results, tasks, a, b, k) if a and b else None
             if diff is None:
                 continue
             mean, low, high, n = diff
             values = [
-                cell(across_tasks(results, m, s["tasks"], lambda e, m_k=k: claim_value(e, m_k)))
-                for m in (a, b)
+                cell(across_tasks(results, m, tasks, lambda e, m_k=k: claim_value(e, m_k))) for m in (a, b)
             ]
             k_shown = "preset" if k == "default" else f"{k}" + (" (largest run)" if claim.k == "most" else "")
             rows.append(
@@ -233,7 +233,7 @@ def claims_section(results: dict) -> list[str]:
             )
     if not rows:
         return []
-    chance = across_tasks(results, "random_actions", s["tasks"], main_value)
+    chance = across_tasks(results, "random_actions", tasks, main_value)
     return [
         "## The paper's claims",
         "",
@@ -253,12 +253,64 @@ def claims_section(results: dict) -> list[str]:
     ]
 
 
+def table_methods(results: dict, tasks: list[str]) -> list[str]:
+    """The settings' methods, then any other method with runs on these tasks (a run directory
+    can hold more than one invocation's: Meta-World's methods study adds methods on 4 tasks)."""
+    listed = [m for m in results["settings"]["methods"] if m in METHODS]
+    ran = {m for t in tasks for m in results["runs"].get(t, {}) if results["runs"][t][m]}
+    return listed + [m for m in METHODS if m in ran and m not in listed]
+
+
+def swept_ks(results: dict, tasks: list[str]) -> list[int]:
+    """The settings' k sweep and every k some run on these tasks was evaluated at."""
+    ks = {int(k) for k in results["settings"]["ks"]}
+    for t in tasks:
+        for seeds in results["runs"].get(t, {}).values():
+            ks |= {int(k) for entry in seeds.values() for k in entry.get("k", {})}
+    return sorted(ks)
+
+
+def compared_tasks(results: dict, tasks: list[str], methods: list[str]) -> list[str]:
+    """The tasks on which every trained method has a result (its means compare like with like)."""
+    trained = [m for m in methods if not METHODS[m].rollout]
+    return [t for t in tasks if all(success_stats(results, t, m) for m in trained)]
+
+
+def success_table(results: dict, tasks: list[str], methods: list[str], metaworld: bool) -> list[str]:
+    """The success table: a row per method over ``tasks`` and their mean (Panda: the paper's mean
+    beside it; Meta-World: DP3's statistic and the published rows under it)."""
+    lines = [
+        "| method | "
+        + " | ".join(f"`{t}`" for t in tasks)
+        + " | mean |"
+        + ("" if metaworld else " paper (RLBench, 8 tasks) |"),
+        "|---|" + "---:|" * (len(tasks) + (1 if metaworld else 2)),
+    ]
+    for m in methods:
+        row = [cell(success_stats(results, t, m)) for t in tasks]
+        row.append(cell(across_tasks(results, m, tasks, main_value)))
+        paper = PAPER_MEAN.get(m)
+        tail = "" if metaworld else f" {paper if paper else '–'} |"
+        lines.append(
+            f"| {METHODS[m].label}, final checkpoint | "
+            if metaworld and not METHODS[m].rollout
+            else f"| {METHODS[m].label} | "
+        )
+        lines[-1] += " | ".join(row) + " |" + tail
+    if metaworld:
+        lines += metaworld_rows(results, tasks, methods)
+    return lines
+
+
 def render_markdown(
     results: dict, png_names: tuple[str, str] = ("results_success.png", "results_k.png")
 ) -> str:
     """The report; ``results`` as :class:`Benchmark` writes it (settings, machine, runs, commands)."""
     s, machine = results["settings"], results["machine"]
-    tasks, methods, ks = s["tasks"], [m for m in s["methods"] if m in METHODS], s["ks"]
+    tasks = s["tasks"]
+    methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
+    # Means, the k sweep and the claims are over the tasks every method ran.
+    compared = compared_tasks(results, tasks, methods) or tasks
     metaworld = s.get("suite", "panda") == "metaworld"
     lines = ["# Results: Meta-World" if metaworld else "# Results", ""]
     if s["budget"].endswith("ci"):
@@ -331,25 +383,8 @@ def render_markdown(
         "column averages the tasks per seed first. Each method at its default inference steps "
         "(PointFlowMatch's preset k, LeRobot diffusion's 100 DDPM steps).",
         "",
-        "| method | "
-        + " | ".join(f"`{t}`" for t in tasks)
-        + " | mean |"
-        + ("" if metaworld else " paper (RLBench, 8 tasks) |"),
-        "|---|" + "---:|" * (len(tasks) + (1 if metaworld else 2)),
+        *success_table(results, tasks, methods, metaworld),
     ]
-    for m in methods:
-        row = [cell(success_stats(results, t, m)) for t in tasks]
-        row.append(cell(across_tasks(results, m, tasks, main_value)))
-        paper = PAPER_MEAN.get(m)
-        tail = "" if metaworld else f" {paper if paper else '–'} |"
-        lines.append(
-            f"| {METHODS[m].label}, final checkpoint | "
-            if metaworld and not METHODS[m].rollout
-            else f"| {METHODS[m].label} | "
-        )
-        lines[-1] += " | ".join(row) + " |" + tail
-    if metaworld:
-        lines += metaworld_rows(results, tasks, methods)
     n_seeds = {m: max([success_stats(results, t, m) or (0, 0, 0) for t in tasks], key=lambda x: x[2])[2]
                for m in methods}  # fmt: skip
     lines += [
@@ -368,6 +403,17 @@ def render_markdown(
         f"![success per task]({png_names[0]})",
         "",
     ]
+    if len(compared) < len(tasks):
+        lines += [
+            f"## Every method on the same {len(compared)} tasks",
+            "",
+            "Some methods ran on only some of the tasks (their mean above is left out); here every "
+            f"method on the {len(compared)} tasks all of them ran, with means over those. The k sweep "
+            "and the paper's claims below are over these tasks too.",
+            "",
+            *success_table(results, compared, methods, metaworld),
+            "",
+        ]
     k_methods = [m for m in methods if METHODS[m].k_sweep]
     if k_methods and ks:
         lines += [
@@ -384,7 +430,9 @@ def render_markdown(
             name = short_label(m)
             for key, unit, digits in (("success", "success (%)", 1), ("latency_ms", "latency (ms)", 1)):
                 ours = [
-                    cell(across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)), digits)
+                    cell(
+                        across_tasks(results, m, compared, lambda e, k=k, key=key: k_value(e, k, key)), digits
+                    )
                     for k in ks
                 ]
                 lines.append(f"| {name} {unit}, ours | " + " | ".join(ours) + " |")
@@ -399,7 +447,7 @@ def render_markdown(
             f"![success and latency against k]({png_names[1]})",
             "",
         ]
-    lines += claims_section(results)
+    lines += claims_section(results, compared, ks)
     lines += ["## Per run", "", "<details><summary>Every evaluation</summary>", ""]
     lines += [
         "| task | method | seed | k | success (%) | episodes | latency (ms) | train (s) | eval (s) |",
@@ -501,7 +549,9 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     import matplotlib.pyplot as plt
 
     s = results["settings"]
-    tasks, methods, ks = s["tasks"], [m for m in s["methods"] if m in METHODS], s["ks"]
+    tasks = s["tasks"]
+    methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
+    compared = compared_tasks(results, tasks, methods) or tasks  # the k sweep's, as in the report
     groups = [*tasks, "mean"]
     fig, ax = plt.subplots(figsize=(max(6.0, 1.8 + 1.6 * len(groups)), 4.4))
     width = 0.8 / max(1, len(methods))
@@ -527,7 +577,9 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     for m in (m for m in methods if METHODS[m].k_sweep):
         name = short_label(m)
         for ax, key in ((ax_s, "success"), (ax_t, "latency_ms")):
-            stats = [across_tasks(results, m, tasks, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks]
+            stats = [
+                across_tasks(results, m, compared, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks
+            ]
             pts = [(k, st) for k, st in zip(ks, stats, strict=True) if st]
             if pts:
                 line = ax.errorbar(

@@ -128,6 +128,39 @@ def test_markdown_table_from_a_results_dict(tmp_path):
     assert "![success per task](results_success.png)" in (tmp_path / "RESULTS.md").read_text()
 
 
+def test_methods_run_on_some_tasks_get_a_table_of_their_own(tmp_path):
+    """A run directory that holds a main run (CFM and the chance level on every task) and a
+    methods study on some tasks (Meta-World's): the settings of either invocation show every
+    method; means, the k sweep and the claims are over the tasks every method ran."""
+    results = fake_results()
+    study = ("pfm_cfm_velocity", "pfm_ddim", "pfm_ddim_sample", "diffusion_images")
+    for method in benchmark_budgets.METHODS:
+        if method not in ("pfm_cfm", "random_actions", "expert", *study):
+            for task in TASKS:
+                results["runs"][task].pop(method)
+    for method in study:
+        results["runs"]["open_box"].pop(method)  # the study ran on close_door only
+    results["settings"] |= {"methods": ["pfm_cfm", "random_actions", "expert"], "ks": []}
+    markdown = benchmark_report.render_markdown(results)
+    # The main table lists the study's methods too, their mean left out (one task of two).
+    velocity = table_rows(markdown, "points + CFM / velocity")
+    assert velocity[0][1:4] == ["20.0 ± 14.1", "–", "–"]
+    assert table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")[0][3] == "25.0 ± 14.1"
+    # ... and the table on the task every method ran has every mean.
+    assert "## Every method on the same 1 tasks" in markdown
+    assert velocity[1][1:3] == ["20.0 ± 14.1", "20.0 ± 14.1"]
+    # The k sweep (from the runs, not the settings) is over that task: 10 k per seed.
+    assert table_rows(markdown, "DDIM / noise success (%), ours")[0][1:] == [
+        "10.0 ± 0.0",
+        "20.0 ± 0.0",
+        "40.0 ± 0.0",
+    ]
+    assert not table_rows(markdown, "points + CFM on SO(3)")  # neither run nor asked for
+    benchmark_report.write_report(results, tmp_path / "RESULTS.md")  # the plots take the same view
+    # Every method on every task: no extra table.
+    assert "## Every method on the same" not in benchmark_report.render_markdown(fake_results())
+
+
 def test_cpu_long_budget_is_the_main_jobs():
     """cpu_long trains and evaluates every method as the README's main job trains and evaluates
     PointFlowMatch (where it reaches 98 %), over 3 seeds, and otherwise matches the cpu preset."""
@@ -373,6 +406,13 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     every = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "ci"]))["methods"]
     assert "pfm_cfm" in every and "expert" in every and not any("so3" in m for m in every)
     assert "pfm_cfm_so3" in panda["methods"]
+    # The methods study runs into the metaworld run's directory: the same trainings and evaluations.
+    study = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "methods"]))
+    main_run = runner.resolve_settings(parse(["--suite", "metaworld"]))
+    assert all(study[key] == main_run[key] for key in runner.FINGERPRINT)
+    assert set(study["tasks"]) < set(main_run["tasks"]) and len(study["tasks"]) >= 4
+    assert {"pfm_ddim", "pfm_cfm_velocity", "pfm_ddim_sample", "diffusion_images"} <= set(study["methods"])
+    assert study["ks"] == [1, 2, 4, 8, 16]
     for argv, message in (
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
