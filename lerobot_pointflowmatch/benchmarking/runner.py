@@ -37,8 +37,11 @@ from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings, cloud_argv
 from lerobot_pointflowmatch.envs.suites import get_suite
 
 LATENCY_FILE = "latency.json"
-# lerobot-eval writes videos of its first 10 episodes (fixed, on every supported line).
+# lerobot-eval writes videos of its first 10 episodes (fixed, on every supported line); the envs
+# render no others (--env.video_episodes). A periodic evaluation, which only scores a checkpoint
+# along the training, renders its first episode.
 LEROBOT_EVAL_VIDEOS = 10
+PERIODIC_EVAL_VIDEOS = 1
 
 
 def resolve_settings(args: argparse.Namespace) -> dict:
@@ -262,9 +265,11 @@ def eval_command(
     out: Path,
     k: int | None,
     episodes: int | None = None,
+    videos: int = LEROBOT_EVAL_VIDEOS,
 ) -> list[str]:
     """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were;
-    ``episodes``: other than the budget's ``eval_episodes`` (the periodic evaluations')."""
+    ``episodes``: other than the budget's ``eval_episodes`` (the periodic evaluations');
+    ``videos``: the episodes whose video frames are rendered."""
     from lerobot_pointflowmatch.data.recording_settings import eval_env_flags
 
     length = settings["episode_length"]
@@ -277,8 +282,7 @@ def eval_command(
         *([f"--env.episode_length={length}"] if length else []),
         f"--eval.n_episodes={episodes or settings['eval_episodes']}",
         "--eval.batch_size=1",
-        # lerobot-eval keeps the videos of its first 10 episodes; the env renders no others.
-        f"--env.video_episodes={LEROBOT_EVAL_VIDEOS}",
+        f"--env.video_episodes={videos}",
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
     ]
@@ -634,7 +638,8 @@ class Benchmark:
             doing = "not evaluated (--report-only)" if self.report_only else "evaluating"
         n_episodes = episodes or settings["eval_episodes"]
         step(f"{where}: {doing} ({label}, {n_episodes} episodes; log {sub / (name + '.log')})")
-        command = eval_command(settings, method, recording, checkpoint, eval_dir, k, episodes)
+        videos = PERIODIC_EVAL_VIDEOS if name.startswith("periodic") else LEROBOT_EVAL_VIDEOS
+        command = eval_command(settings, method, recording, checkpoint, eval_dir, k, episodes, videos)
         seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
         if seconds is None:
             return None

@@ -474,6 +474,11 @@ def test_metaworld_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     cfm = saved["pfm_cfm"]["0"]
     assert set(cfm["k"]) == {"1"} and len(cfm["periodic"]) == 2  # the ci budget's periodic evaluations
     assert all(r["n_episodes"] == 1 for r in cfm["periodic"].values())
+    # Only the videos lerobot-eval keeps are rendered: its first 10, a periodic evaluation's first.
+    cfm_dir = runs / "drawer-open-v3" / "pfm_cfm" / "seed0"
+    assert "--env.video_episodes=10" in (cfm_dir / "eval.command.txt").read_text()
+    for command in cfm_dir.glob("periodic_*.command.txt"):
+        assert "--env.video_episodes=1 " in command.read_text()
     assert cfm["main"]["latency_ms"] > 0 and saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
     for rollout in ("random_actions", "expert"):  # no training, no lerobot-eval: their own rollouts
         assert saved[rollout]["0"]["main"]["n_episodes"] == 2
