@@ -512,6 +512,19 @@ def render_markdown(
         results["invocation"],
         "```",
         "",
+        *(
+            [
+                f"Or write it again from the record of its runs (`{results['record']}`: every result and "
+                "the command that made it), running nothing:",
+                "",
+                "```bash",
+                f"{results['invocation']} --resume --report-only --record {results['record']}",
+                "```",
+                "",
+            ]
+            if results.get("record")
+            else []
+        ),
         f"<details><summary>Every command it ran ({len(results.get('commands', []))})</summary>",
         "",
         "```bash",

@@ -18,11 +18,11 @@ import statistics
 import subprocess
 import sys
 import time
-from collections import Counter
 from datetime import datetime
 from pathlib import Path
 
 from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.benchmarking import record as run_record
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, Method, budget_name
 from lerobot_pointflowmatch.cli import (
     EVAL_SEED,
@@ -135,9 +135,10 @@ FINGERPRINT = (
 )
 
 
-def budget_changes(manifest: Path, settings: dict, keys: tuple[str, ...]) -> str | None:
-    """Which of ``keys`` the run of ``manifest`` (its benchmark.json) had otherwise, or None."""
-    before = json.loads(manifest.read_text())
+def budget_changes(manifest: Path | dict, settings: dict, keys: tuple[str, ...]) -> str | None:
+    """Which of ``keys`` the run of ``manifest`` (its benchmark.json, or its settings) had
+    otherwise, or None."""
+    before = manifest if isinstance(manifest, dict) else json.loads(manifest.read_text())
     before = {k: before.get(k, SETTING_DEFAULTS.get(k)) for k in keys}
     changed = [k for k in keys if before[k] != settings[k]]
     if not changed:
@@ -441,9 +442,8 @@ def move_aside(path: Path) -> None:
     step(f"    moved the unfinished {path} aside to {target.name}")
 
 
-def run_logged(command: list[str], log: Path, settings: dict, show, commands: list[str]) -> float:
+def run_logged(command: list[str], log: Path, settings: dict, show) -> float:
     """Run a CLI (output to ``log``), note its command; returns its seconds."""
-    commands.append(shown(command))
     (log.parent / f"{log.stem}.command.txt").write_text(shown(command) + "\n")
     start = time.perf_counter()
     run_streaming(command, log, cli_env(settings["threads"]), show)
@@ -459,44 +459,111 @@ def previous_command(log: Path) -> str | None:
     return path.read_text().strip() if path.exists() else None
 
 
+def previous_commit(log: Path) -> str:
+    path = log.parent / f"{log.stem}.commit"
+    return path.read_text().strip() if path.exists() else "unknown"
+
+
 def record_progress(line: str) -> str | None:
     return line.strip() if "kept " in line or "Error" in line else None
 
 
 class Benchmark:
-    def __init__(self, settings: dict, run_dir: Path, report_only: bool = False):
+    """The runs of one invocation into ``run_dir``, and their record (:mod:`.record`).
+
+    ``record_path``: a second copy of the record (``--record``), merged in at the start, so a run
+    directory that lost its files (or a new one) re-uses every sub-run recorded there complete.
+    """
+
+    def __init__(
+        self, settings: dict, run_dir: Path, report_only: bool = False, record_path: Path | None = None
+    ):
         self.settings, self.run_dir, self.report_only = settings, run_dir, report_only
+        self.record_path = record_path
         self.missing: list[str] = []  # with report_only: the runs not finished
-        self.commands: list[str] = []
         self.failures: list[str] = []
         self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
+        self.data_dirs: dict[str, Path | None] = {}  # task -> its demos (None: not there / failed)
         # Where the demos and trainings are: this run's, or those of --trainings-from (read only).
         self.trainings_elsewhere = bool(settings.get("trainings_from"))
         self.trainings_dir = Path(settings["trainings_from"]) if self.trainings_elsewhere else run_dir
-        path = run_dir / "results.json"
-        self.results = json.loads(path.read_text()) if path.exists() else {}
-        self.results.setdefault("runs", {})
+        self.results = run_record.load(run_dir / run_record.RECORD_FILE)
+        if record_path is not None:
+            self.results = run_record.merge(self.results, run_record.load(record_path))
+        self.results.setdefault("demos", {})
+        if not report_only:  # a record's settings are its first save's: --resume checks against them
+            self.results["settings"] = settings
+        # The sub-runs and demos this process wrote into the record (the others: other processes').
+        self.touched: set[tuple[str, str, str]] = set()
+        self.touched_demos: set[str] = set()
 
     def save(self) -> None:
-        (self.run_dir / "results.json").write_text(json.dumps(self.results, indent=1))
+        """Write the record into the run directory and to ``record_path`` (never with
+        ``report_only``, which writes nothing but the report)."""
+        if self.report_only:
+            return
+        for path in [self.run_dir / run_record.RECORD_FILE] + (
+            [self.record_path] if self.record_path else []
+        ):
+            run_record.save(path, self.results, self.touched, self.touched_demos)
 
-    def cli(self, command: list[str], log: Path, show, done: Path) -> float | None:
-        """Run unless ``done`` exists (then re-use it); ``None`` on failure."""
+    def entry(self, task: str, method: Method, seed: int) -> dict:
+        entry = (
+            self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
+        )
+        if not self.report_only:
+            self.touched.add((task, method.name, str(seed)))
+        return entry
+
+    def expected_results(self, method: Method) -> list[tuple[str, ...]]:
+        """Where a finished sub-run of ``method`` keeps its results in its entry."""
+        slots = [("main",)]
+        if method.rollout:
+            return slots
+        slots += [("k", str(k)) for k in (self.settings["ks"] if method.k_sweep else [])]
+        slots += [("periodic", str(at)) for at in periodic_steps(self.settings, method)]
+        return slots
+
+    def recorded(self, task: str, method: Method, seed: int) -> bool:
+        """Whether the record holds every result of this sub-run (then it is not run again,
+        whatever files the run directory still has)."""
+        entry = self.results["runs"].get(task, {}).get(method.name, {}).get(str(seed))
+        if not entry:
+            return False
+        for slot in self.expected_results(method):
+            where = entry
+            for key in slot:
+                where = where.get(key) if isinstance(where, dict) else None
+            if not where:
+                return False
+        return True
+
+    def cli(self, command: list[str], log: Path, show, done: Path) -> tuple[float, str, str] | None:
+        """Run unless ``done`` exists (then re-use it): its (seconds, command, commit), ``None``
+        when it failed or was not run (``report_only``)."""
         if done.exists():
-            previous = previous_command(log)
-            if previous:
-                self.commands.append(previous)
             seconds = log.parent / f"{log.stem}.seconds"
-            return float(seconds.read_text()) if seconds.exists() else math.nan
+            return (
+                float(seconds.read_text()) if seconds.exists() else math.nan,
+                previous_command(log) or shown(command),
+                previous_commit(log),
+            )
         if self.report_only:
             self.missing.append(str(log.parent / log.stem))
             return None
         try:
-            return run_logged(command, log, self.settings, show, self.commands)
+            seconds = run_logged(command, log, self.settings, show)
         except SystemExit as error:
             self.failures.append(str(error))
             step(f"    FAILED: {error}")
             return None
+        return seconds, shown(command), previous_commit(log)
+
+    def demos(self, task: str) -> Path | None:
+        """The task's demos, recorded on first use (None: not there, or pfm-record failed)."""
+        if task not in self.data_dirs:
+            self.data_dirs[task] = self.record(task)
+        return self.data_dirs[task]
 
     def record(self, task: str) -> Path | None:
         data_dir = self.trainings_dir / task / "data"
@@ -519,9 +586,13 @@ class Benchmark:
                 step(f"{task}: re-using the demos at {data_dir}")
             data_dir.parent.mkdir(parents=True, exist_ok=True)
             log = data_dir.parent / "record.log"
-            seconds = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
-            if seconds is None:
+            made = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
+            if made is None:
                 return None
+            seconds, command, commit = made
+            if not self.report_only:
+                self.results["demos"][task] = {"command": command, "seconds": seconds, "commit": commit}
+                self.touched_demos.add(task)
         self.recordings[task] = self.demos_recording(task, data_dir)
         return data_dir
 
@@ -554,13 +625,21 @@ class Benchmark:
             )
         return recorded
 
-    def run_method(self, task: str, method: Method, seed: int, data_dir: Path) -> None:
+    def run_method(self, task: str, method: Method, seed: int) -> None:
+        """Train and evaluate ``method`` (or roll it out) on ``task`` with training seed ``seed``,
+        re-using what the record or the run directory holds."""
+        where = f"{task} / {method.name} / seed {seed}"
+        if self.recorded(task, method, seed):
+            step(f"{where}: every result recorded ({run_record.RECORD_FILE}); re-used")
+            return
+        data_dir = self.demos(task)
+        if data_dir is None:
+            return
         settings = self.settings
         sub = self.run_dir / task / method.name / f"seed{seed}"
-        sub.mkdir(parents=True, exist_ok=True)
-        entry = (
-            self.results["runs"].setdefault(task, {}).setdefault(method.name, {}).setdefault(str(seed), {})
-        )
+        if not self.report_only:
+            sub.mkdir(parents=True, exist_ok=True)
+        entry = self.entry(task, method, seed)
         if method.rollout:
             self.run_rollout(task, method, seed, data_dir, sub, entry)
             return
@@ -571,7 +650,13 @@ class Benchmark:
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
         if train_dir.exists() and not done.exists() and not self.report_only and not elsewhere:
             move_aside(train_dir)
-        where = f"{task} / {method.name} / seed {seed}"
+        if not done.exists() and entry and not self.report_only and not elsewhere:
+            # Results of a checkpoint that is gone: the new training's stand alone; these are kept.
+            self.results.setdefault("replaced", []).append(
+                {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
+            )
+            entry.clear()
+            step(f"{where}: the recorded results of a checkpoint no longer here are kept under 'replaced'")
         if done.exists():
             doing = "re-using the checkpoint"
         elif elsewhere:
@@ -586,10 +671,10 @@ class Benchmark:
         )
         recording = self.recordings[task]
         command = train_command(settings, method, task, seed, data_dir, train_dir)
-        seconds = self.cli(command, trained / "train.log", train_progress, done)
-        if seconds is None:
+        made = self.cli(command, trained / "train.log", train_progress, done)
+        if made is None:
             return
-        entry["train_seconds"] = seconds
+        entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
         for k in [None] + (settings["ks"] if method.k_sweep else []):
             result = self.evaluate(where, sub, method, recording, checkpoint, k)
             if result is None:
@@ -640,15 +725,17 @@ class Benchmark:
         step(f"{where}: {doing} ({label}, {n_episodes} episodes; log {sub / (name + '.log')})")
         videos = PERIODIC_EVAL_VIDEOS if name.startswith("periodic") else LEROBOT_EVAL_VIDEOS
         command = eval_command(settings, method, recording, checkpoint, eval_dir, k, episodes, videos)
-        seconds = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
-        if seconds is None:
+        made = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
+        if made is None:
             return None
+        seconds, shown_command, _ = made
         overall = json.loads(info_path.read_text())["overall"]
         result = {
             "success": overall["pc_success"],
             "n_episodes": overall["n_episodes"],
             "avg_sum_reward": overall.get("avg_sum_reward"),
             "eval_seconds": seconds,
+            "command": shown_command,
         }
         if episodes is None:
             latency_path = eval_dir / LATENCY_FILE
@@ -703,16 +790,6 @@ def code_commit() -> str | None:
     return commit + ("+changes" if changed else "")
 
 
-def run_commits(run_dir: Path) -> Counter:
-    """How many trainings of ``run_dir`` each commit made (``unknown``: runs from before this record)."""
-    trainings = [p.parent for p in run_dir.rglob("train.seconds")]
-    commits = (
-        (d / "train.commit").read_text().strip() if (d / "train.commit").exists() else "unknown"
-        for d in trainings
-    )
-    return Counter(commits)
-
-
 def machine_info(device: str) -> dict:
     import lerobot
     import torch
@@ -749,7 +826,7 @@ def invocation(argv: list[str] | None) -> str:
         name = arg.split("=", 1)[0]
         if name in ("--resume", "--report-only"):
             continue
-        if name in ("--output-dir", "--note"):
+        if name in ("--output-dir", "--note", "--record"):
             if "=" not in arg and args:
                 args.pop(0)
             continue

@@ -19,7 +19,9 @@ budgets in ``budgets.py``, the report in ``report.py``.
     pfm-benchmark --resume --output-dir outputs/benchmark/<time>   # continue an interrupted run
 
 Finished sub-runs (a checkpoint, an ``eval_info.json``, a latency file) are re-used when a
-run is continued with ``--resume``; unfinished ones are moved aside, never deleted.
+run is continued with ``--resume``; unfinished ones are moved aside, never deleted. The record
+of the runs (``results.json``, :mod:`lerobot_pointflowmatch.benchmarking.record`; a second copy
+with ``--record``) is enough: every sub-run it holds complete is re-used without its files.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from lerobot_pointflowmatch.benchmarking import record as run_record
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, DEFAULT_BUDGET, DEFAULT_RESULTS, METHODS
 from lerobot_pointflowmatch.benchmarking.report import write_report
 from lerobot_pointflowmatch.benchmarking.runner import (
@@ -40,7 +43,6 @@ from lerobot_pointflowmatch.benchmarking.runner import (
     invocation,
     machine_info,
     resolve_settings,
-    run_commits,
 )
 from lerobot_pointflowmatch.cli import step
 
@@ -110,6 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
     )
     parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="keep a copy of the runs' record (results.json: every result and its command) there too, "
+        "updated after every result, e.g. beside the report under version control; with --resume every "
+        "sub-run it holds complete is re-used even where --output-dir lost its files (or is new)",
+    )
+    parser.add_argument(
         "--trainings-from",
         type=Path,
         default=None,
@@ -137,11 +148,23 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     args.results = args.results or Path(DEFAULT_RESULTS[args.suite])
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
-    if args.report_only and not (args.resume and args.output_dir):
-        raise SystemExit("--report-only needs --resume and the --output-dir of an existing run.")
+    if args.report_only and not (args.resume and (args.output_dir or args.record)):
+        raise SystemExit("--report-only needs --resume and the --output-dir or --record of an existing run.")
     if settings["trainings_from"]:
         check_trainings_from(settings)
     manifest = run_dir / "benchmark.json"
+    if args.record is not None and args.record.exists():
+        if not args.resume:
+            raise SystemExit(
+                f"{args.record} already holds a record of runs; pass --resume to continue it (its finished "
+                "runs are re-used) or choose another --record (nothing was touched)."
+            )
+        changes = budget_changes(run_record.load(args.record).get("settings", {}), settings, FINGERPRINT)
+        if changes:
+            raise SystemExit(
+                f"--record {args.record} holds runs of a different budget ({changes}); finished runs would "
+                "not be comparable. Use another --record."
+            )
     if run_dir.exists():
         if not args.resume:
             raise SystemExit(
@@ -158,11 +181,12 @@ def main(argv: list[str] | None = None) -> None:
                 f"--resume with a different budget ({changes}); finished runs would not be "
                 "comparable. Use another --output-dir."
             )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    manifest.write_text(json.dumps(settings, indent=1))
+    if not args.report_only:  # --report-only writes nothing but the report
+        run_dir.mkdir(parents=True, exist_ok=True)
+        manifest.write_text(json.dumps(settings, indent=1))
     methods = [METHODS[name] for name in settings["methods"]]  # every objective's is registered
     start = time.perf_counter()
-    bench = Benchmark(settings, run_dir, report_only=args.report_only)
+    bench = Benchmark(settings, run_dir, report_only=args.report_only, record_path=args.record)
     step(
         f"pfm-benchmark, budget {settings['budget']}: tasks {settings['tasks']}, methods "
         f"{[m.name for m in methods]}, seeds {settings['seeds']}, {settings['steps']} steps, in {run_dir}"
@@ -171,23 +195,21 @@ def main(argv: list[str] | None = None) -> None:
 
     datasets.disable_progress_bars()
     for task in settings["tasks"]:
-        data_dir = bench.record(task)
-        if data_dir is None:
-            continue
         for seed in settings["seeds"]:
             for method in methods:
-                bench.run_method(task, method, seed, data_dir)
+                bench.run_method(task, method, seed)
     bench.results.update(
         settings=settings,
         machine=machine_info(settings["device"]),
-        run_commits=dict(run_commits(bench.trainings_dir)),
+        run_commits=dict(run_record.training_commits(bench.results)),
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,
         # Every CLI of the run, the re-used ones included (a resumed run's own time is less).
-        cli_minutes=sum(float(p.read_text()) for p in run_dir.rglob("*.seconds")) / 60,
-        commands=bench.commands,
+        cli_minutes=run_record.cli_minutes(bench.results),
+        commands=run_record.commands(bench.results),
         failures=bench.failures,
+        record=str(args.record) if args.record else None,
         missing=bench.missing,
         note=args.note,
     )

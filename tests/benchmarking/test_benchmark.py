@@ -12,6 +12,7 @@ import pytest
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.benchmarking import budgets as benchmark_budgets
+from lerobot_pointflowmatch.benchmarking import record as run_record
 from lerobot_pointflowmatch.benchmarking import report as benchmark_report
 from lerobot_pointflowmatch.benchmarking import runner
 from lerobot_pointflowmatch.cli import console_script
@@ -191,20 +192,93 @@ def test_refuses_an_existing_run_dir_and_a_changed_budget(tmp_path):
     assert sorted(p.name for p in run_dir.iterdir()) == ["benchmark.json"]
 
 
-def test_each_training_records_the_commit_that_made_it(tmp_path):
+def test_each_training_records_the_commit_that_made_it():
     """A resumed run can span code changes: the report lists which commit trained what."""
-    for name, commit in (("a", "abc1234\n"), ("b", "abc1234\n"), ("c", None), ("d", "def5678+changes\n")):
-        run = tmp_path / "close_door" / "pfm_cfm" / name
-        run.mkdir(parents=True)
-        (run / "train.seconds").write_text("1.0\n")
-        if commit:
-            (run / "train.commit").write_text(commit)
-    (tmp_path / "close_door" / "pfm_cfm" / "a" / "eval.commit").write_text("zzz\n")  # not a training
-    assert runner.run_commits(tmp_path) == {"abc1234": 2, "unknown": 1, "def5678+changes": 1}
+    results = fake_results()
+    runs = results["runs"]["close_door"]
+    runs["pfm_cfm"]["0"]["train_commit"] = runs["pfm_cfm"]["1"]["train_commit"] = "abc1234"
+    runs["pfm_ddim"]["0"]["train_commit"] = "def5678+changes"
+    runs["random_actions"]["0"] = {"main": {"success": 0.0, "n_episodes": 10}}  # no training
+    commits = run_record.training_commits(results)
+    assert commits["abc1234"] == 2 and commits["def5678+changes"] == 1
+    assert sum(commits.values()) == sum(
+        "train_seconds" in entry
+        for methods in results["runs"].values()
+        for s in methods.values()
+        for entry in s.values()
+    )
     assert (runner.code_commit() or "").split("+")[0].isalnum()  # this checkout's, when in git
 
     markdown = benchmark_report.render_markdown(fake_results())
     assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
+
+
+def test_processes_writing_one_record_keep_each_others_runs(tmp_path):
+    """Two pfm-benchmark processes in one --output-dir (one per seed): each save writes back the
+    sub-runs that process touched and keeps the other's, even the ones it loaded earlier."""
+    path = tmp_path / "results.json"
+    first = {"runs": {"close_door": {"pfm_cfm": {"0": {"main": {"success": 10.0}}}}}, "demos": {}}
+    run_record.save(path, first, {("close_door", "pfm_cfm", "0")}, set())
+    second = run_record.load(path)  # the second process starts, sees seed 0's first result
+    second["runs"]["close_door"]["pfm_cfm"]["1"] = {"main": {"success": 30.0}}
+    first["runs"]["close_door"]["pfm_cfm"]["0"]["k"] = {"1": {"success": 20.0}}
+    first["demos"]["close_door"] = {"command": "pfm-record --task close_door", "seconds": 5.0}
+    run_record.save(path, first, {("close_door", "pfm_cfm", "0")}, {"close_door"})
+    run_record.save(path, second, {("close_door", "pfm_cfm", "1")}, set())  # its seed 0 is stale
+    saved = run_record.load(path)
+    assert saved["runs"]["close_door"]["pfm_cfm"]["0"]["k"] == {"1": {"success": 20.0}}
+    assert saved["runs"]["close_door"]["pfm_cfm"]["1"]["main"]["success"] == 30.0
+    assert saved["demos"]["close_door"]["seconds"] == 5.0
+    assert run_record.cli_minutes(saved) == 5.0 / 60  # results without a command: no CLI
+    assert run_record.commands(saved) == ["pfm-record --task close_door"]
+    path.write_text("[1, 2]")
+    with pytest.raises(SystemExit, match="not a pfm-benchmark record"):
+        run_record.load(path)
+
+
+def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(tmp_path):
+    """--record: with every sub-run recorded complete, nothing is recorded, trained or evaluated
+    again, whether the run directory is gone or new; a different budget, or a new run onto an
+    existing record, is refused."""
+    parse = benchmark.build_parser().parse_args
+    argv = ["--budget", "ci", "--methods", "pfm_cfm", "random_actions", "--ks", "1"]
+    settings = runner.resolve_settings(parse(argv))
+    evaluation = {"success": 50.0, "n_episodes": 2, "latency_ms": 3.0, "eval_seconds": 4.0}
+    cfm = {
+        "train_seconds": 60.0,
+        "train_command": "lerobot-train --policy.type=pointflowmatch --seed=0",
+        "train_commit": "abc1234",
+        "main": evaluation | {"command": "lerobot-eval --policy.path=x"},
+        "k": {"1": evaluation | {"success": 100.0, "command": "lerobot-eval --policy.num_inference_steps=1"}},
+    }
+    record = {
+        "settings": settings,
+        "runs": {"close_door": {"pfm_cfm": {"0": cfm}, "random_actions": {"0": {"main": evaluation}}}},
+        "demos": {"close_door": {"command": "pfm-record --task close_door", "seconds": 30.0}},
+    }
+    path, results_md = tmp_path / "RESULTS.runs.json", tmp_path / "RESULTS.md"
+    path.write_text(json.dumps(record))
+    with pytest.raises(SystemExit, match="already holds a record"):
+        benchmark.main([*argv, "--record", str(path)])
+    with pytest.raises(SystemExit, match=r"different budget \(steps"):
+        benchmark.main([*argv, "--steps", "9", "--resume", "--record", str(path)])
+
+    benchmark.main([*argv, "--resume", "--report-only", "--record", str(path), "--results", str(results_md)])
+    markdown = results_md.read_text()
+    assert table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")[0][1] == "50.0"
+    assert table_rows(markdown, "CFM / clean chunk success (%), ours")[0][1:] == ["100.0"]
+    assert "## Not run yet" not in markdown and "| trainings made at | abc1234 (1) |" in markdown
+    assert "lerobot-eval --policy.num_inference_steps=1" in markdown  # the recorded commands
+    assert f"--resume --report-only --record {path}" in markdown
+    assert json.loads(path.read_text()) == record  # --report-only wrote nothing but the report
+
+    run_dir = tmp_path / "new_run"
+    benchmark.main(
+        [*argv, "--resume", "--record", str(path), "--output-dir", str(run_dir), "--results", str(results_md)]
+    )
+    assert not (run_dir / "close_door" / "data").exists()  # no demos: nothing needed them
+    assert json.loads((run_dir / "results.json").read_text())["runs"] == record["runs"]
+    assert table_rows(results_md.read_text(), "Random actions")[0][1] == "50.0"
 
 
 def run_benchmark(cwd: Path, argv: list[str]) -> tuple[list[str], dict]:
@@ -219,8 +293,10 @@ def run_benchmark(cwd: Path, argv: list[str]) -> tuple[list[str], dict]:
 @pytest.mark.slow
 def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
+    record = tmp_path / "docs" / "RESULTS.runs.json"
     argv = ["--budget", "ci", "--methods", "pfm_cfm", "diffusion_images", "random_actions", "--ks", "1", "2"]
-    command, env = run_benchmark(tmp_path, [*argv, "--results", str(results_md), "--output-dir", str(runs)])
+    out = ["--results", str(results_md), "--record", str(record)]
+    command, env = run_benchmark(tmp_path, [*argv, *out, "--output-dir", str(runs)])
     markdown = results_md.read_text()
     assert "CI-budget smoke run" in markdown
     (cfm,) = table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")
@@ -249,7 +325,29 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     # Continued with --resume: every finished run is re-used, nothing is trained again.
     again = subprocess.run([*command, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
-    assert "training (" not in again.stdout and "re-using the checkpoint" in again.stdout
+    assert "training (" not in again.stdout and "every result recorded" in again.stdout
+    assert json.loads(record.read_text())["runs"] == json.loads((runs / "results.json").read_text())["runs"]
+
+    # The run directory is lost, the record kept: a new one re-uses every sub-run recorded complete
+    # and trains again the one that is not (its earlier results are kept aside, not mixed in).
+    kept = json.loads(record.read_text())
+    del kept["runs"]["close_door"]["pfm_cfm"]["0"]["k"]["2"]
+    record.write_text(json.dumps(kept))
+    lost = tmp_path / "runs_lost"
+    resumed = subprocess.run(
+        [*command[:-2], "--output-dir", str(lost), "--resume"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert resumed.stdout.count("training (") == 1 and "pfm_cfm / seed 0: training" in resumed.stdout
+    assert "diffusion_images / seed 0: every result recorded" in resumed.stdout
+    after = json.loads(record.read_text())
+    assert after["replaced"][0]["entry"] == kept["runs"]["close_door"]["pfm_cfm"]["0"]
+    assert set(after["runs"]["close_door"]["pfm_cfm"]["0"]["k"]) == {"1", "2"}
+    assert after["runs"]["close_door"]["diffusion_images"] == kept["runs"]["close_door"]["diffusion_images"]
 
 
 def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
