@@ -1,14 +1,13 @@
 """Milliseconds per LeRobotDataset sample with PointFlowMatch's chunk queries, LeRobot's own
-query against PFM_FAST_DATASET's column queries (lerobot_pointflowmatch/data/column_queries.py).
+query against PFM_FAST_DATASET's per-column tensor views (lerobot_pointflowmatch/data/column_queries.py).
 
     python benchmarks/bench_dataset.py [--task open_drawer] [--episodes 5] [--points 256 1024]
 
 Records small datasets in the simulator (with and without the 96 px front image the
 benchmark's image baseline reads), then reads the same samples both ways, alternating the
-two so machine noise hits both alike, on one thread (a data-loader worker). Prints the
-median over repeats and the ratio, under a header that names the LeRobot version. On LeRobot
-0.7, which reads single columns itself, PFM_FAST_DATASET changes nothing and both columns
-time LeRobot's own query.
+two so machine noise hits both alike, on one thread (a data-loader worker), in batches of 32
+where LeRobot reads batches (0.7's ``__getitems__``, which the DataLoader calls), else one by
+one. Prints the median over repeats and the ratio, under a header that names the LeRobot version.
 """
 
 from __future__ import annotations
@@ -31,11 +30,17 @@ from lerobot_pointflowmatch.data import column_queries  # noqa: E402
 from lerobot_pointflowmatch.data.record import record_dataset  # noqa: E402
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig  # noqa: E402
 
+BATCH = 32
+
 
 def ms_per_sample(dataset, picks: list[int]) -> float:
     start = time.perf_counter()
-    for i in picks:
-        dataset[i]
+    if hasattr(dataset, "__getitems__"):  # how the DataLoader reads it
+        for first in range(0, len(picks), BATCH):
+            dataset.__getitems__(picks[first : first + BATCH])
+    else:
+        for i in picks:
+            dataset[i]
     return (time.perf_counter() - start) / len(picks) * 1000
 
 
@@ -78,11 +83,11 @@ def main() -> None:
                 lerobot_ms, columns_ms = (statistics.median(times[m]) for m in ("lerobot", "columns"))
                 rows.append((points, "front 96 px" if images else "none", lerobot_ms, columns_ms))
 
-    applies = compat.slow_chunk_query() is not None
+    owner, method, _ = compat.slow_chunk_query()
     print(
-        f"\nLeRobotDataset samples, lerobot {compat.LEROBOT_VERSION}, {args.task}, horizon "
-        f"{config.horizon}, one thread, median of {args.repeats}"
-        + ("" if applies else f" ({column_queries.ENV_VAR} does nothing on this line)")
+        f"\nLeRobotDataset samples, lerobot {compat.LEROBOT_VERSION} ({column_queries.ENV_VAR} replaces "
+        f"{owner.__name__}.{method}), {args.task}, horizon {config.horizon}, one thread, "
+        f"median of {args.repeats}"
     )
     print(f"| points | images | LeRobot's query (ms) | {column_queries.ENV_VAR}=1 (ms) | speed-up |")
     print("|---:|---|---:|---:|---:|")

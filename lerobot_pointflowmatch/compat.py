@@ -11,8 +11,9 @@ of checking versions itself:
 - :func:`train_cli_flags`: lerobot-train's flags for periodic evaluation and for turning
   experiment tracking off (``--eval_freq`` / ``--wandb.*`` on 0.4.4, ``--env_eval_freq`` and
   ``--wandb.*`` on 0.6, ``--env_eval_freq`` and ``--trackio.*`` on 0.7);
-- :func:`slow_chunk_query`: LeRobot's multi-frame dataset query where it still fetches whole
-  rows (0.4.4 and 0.6.x; 0.7 reads single columns itself), for ``PFM_FAST_DATASET``;
+- :func:`slow_chunk_query`: the method of LeRobot's dataset that ``PFM_FAST_DATASET`` replaces:
+  the multi-frame query, which fetches whole rows (0.4.4 and 0.6.x), or 0.7's single-column
+  view, whose numeric columns go through Python lists;
 - :func:`gym_sim_settings`: the simulator description 0.7's ``make_env`` builds envs from.
 """
 
@@ -60,18 +61,18 @@ def train_cli_flags(eval_freq: int | None = None) -> list[str]:
     return [tracking, f"{freq}={eval_freq}"]
 
 
-def slow_chunk_query() -> tuple[type, str] | None:
-    """(class, attribute holding the dataset metadata) whose ``_query_hf_dataset`` reads whole
-    rows for a column query (LeRobot #2895), or None where LeRobot reads single columns."""
+def slow_chunk_query() -> tuple[type, str, str]:
+    """(class, method, attribute holding the dataset metadata) of LeRobot's dataset that
+    ``PFM_FAST_DATASET`` replaces (:mod:`lerobot_pointflowmatch.data.column_queries`): the
+    multi-frame query ``_query_hf_dataset``, which reads whole rows for a column query (LeRobot
+    #2895) on 0.4.4 and 0.6, or 0.7's cached single-column view ``_column_view``."""
     if LINE == "0.4":
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        return LeRobotDataset, "meta"
-    if LINE == "0.6":
-        from lerobot.datasets.dataset_reader import DatasetReader
+        return LeRobotDataset, "_query_hf_dataset", "meta"
+    from lerobot.datasets.dataset_reader import DatasetReader
 
-        return DatasetReader, "_meta"
-    return None
+    return DatasetReader, ("_query_hf_dataset" if LINE == "0.6" else "_column_view"), "_meta"
 
 
 def gym_sim_settings(

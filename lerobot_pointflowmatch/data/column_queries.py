@@ -1,22 +1,27 @@
-"""Opt-in speed-up of LeRobotDataset's multi-frame queries (LeRobot 0.4.4 and 0.6.x, ``datasets`` >= 4.4).
+"""Opt-in speed-up of LeRobotDataset's multi-frame queries (every supported LeRobot line).
 
 Why: a policy that asks for an action chunk (``delta_timestamps``) makes LeRobotDataset
-read, per training sample, the chunk's rows of one column. LeRobot always sets a custom
-format (``hf_transform_to_torch``), and since ``datasets`` 4.4 a column read on such a
-dataset fetches and converts whole rows: every frame of the chunk has its point cloud
-turned into a tensor and its images decoded, then thrown away (LeRobot issue #2895,
-fixed upstream by PR #4314: lerobot 0.4.4 and 0.6.x have it, 0.7 reads single columns
-itself, so there this does nothing). Reading single columns takes about 3x
-less time per sample on a loaded 2-core machine (``benchmarks/bench_dataset.py``), so CPU
-training waits less on its data loader.
+read, per training sample, the chunk's rows of its columns, and its point-cloud datasets
+make that read the data loader's main cost on a CPU:
 
-The replacement reads each key from a ``select_columns`` view of the same table (a schema
-projection, no copy) kept per dataset. Samples are identical (tested in
-``tests/data/test_column_queries.py``). It is applied only when asked (``PFM_FAST_DATASET=1`` in
-the environment when the plugin is imported, or :func:`enable_column_queries`), because it
-changes a method of LeRobot's own class for every policy in the process, and only where
-:func:`lerobot_pointflowmatch.compat.slow_chunk_query` names the slow method (the class that
-owns it differs: ``LeRobotDataset`` in 0.4.4, ``DatasetReader`` in 0.6).
+- LeRobot 0.4.4 and 0.6 read a column of a dataset with a custom format
+  (``hf_transform_to_torch``) by fetching and converting whole rows (``datasets`` >= 4.4):
+  every frame of the chunk has its point cloud turned into a tensor and its images decoded,
+  then thrown away (LeRobot issue #2895, fixed upstream by PR #4314: 0.7 reads single
+  columns itself);
+- every line converts a numeric column through Python lists (Arrow -> ``to_pylist`` ->
+  ``torch.tensor``), which for a (N, 3) cloud per frame takes milliseconds a frame.
+
+The replacement reads each numeric key from a ``select_columns`` view of the same table in
+``datasets``' torch format (Arrow -> NumPy -> tensor, no Python lists), kept per dataset; other
+keys (images, strings) keep LeRobot's own path. Samples are identical, dtypes included (tested
+in ``tests/data/test_column_queries.py``); ``benchmarks/bench_dataset.py`` times both side by
+side. It is applied only when asked (``PFM_FAST_DATASET=1`` in the environment when the plugin
+is imported, or :func:`enable_column_queries`), because it changes a method of LeRobot's own
+class for every policy in the process: the one :func:`lerobot_pointflowmatch.compat.slow_chunk_query`
+names (0.4.4's ``LeRobotDataset._query_hf_dataset``, 0.6's ``DatasetReader._query_hf_dataset``,
+0.7's ``DatasetReader._column_view``). The frame a sample is drawn at (LeRobot's own full-row
+read) is left as LeRobot reads it.
 """
 
 from __future__ import annotations
@@ -29,23 +34,39 @@ import torch
 from lerobot_pointflowmatch import compat
 
 ENV_VAR = "PFM_FAST_DATASET"
+# Feature dtypes whose torch-format read equals LeRobot's torch.tensor(list): floats come out
+# float32 and integers int64 either way.
+NUMERIC_DTYPES = frozenset({"float32", "float64", "int64", "int32"})
 
-_original_query = None  # the slow _query_hf_dataset before enable_column_queries
+_patched: tuple[type, str, object] | None = None  # (class, method, LeRobot's own) while applied
 _meta_attribute = "meta"  # where the patched class keeps the dataset's metadata
 
 
+def _tensor_view(self, key: str):
+    """A single-column view of ``self.hf_dataset`` in ``datasets``' torch format, cached per
+    table (a reloaded table gets new views)."""
+    cache = self.__dict__.get("_pfm_column_views")
+    if cache is None or cache[0] is not self.hf_dataset:
+        cache = self.__dict__["_pfm_column_views"] = (self.hf_dataset, {})
+    views = cache[1]
+    if key not in views:
+        views[key] = self.hf_dataset.select_columns([key]).with_format("torch")
+    return views[key]
+
+
+def _is_numeric(self, key: str) -> bool:
+    feature = getattr(self, _meta_attribute).features.get(key)
+    return feature is not None and feature.get("dtype") in NUMERIC_DTYPES
+
+
 def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, torch.Tensor]:
-    """LeRobot's ``_query_hf_dataset`` reading only the queried column of each key.
+    """0.4.4's and 0.6's ``_query_hf_dataset`` reading only the queried column of each key.
 
     Args:
         query_indices: key -> absolute frame indices (T of them).
     Returns:
         key -> the stacked frames, (T, *feature shape); video keys are left to LeRobot.
     """
-    cache = self.__dict__.get("_pfm_column_views")
-    if cache is None or cache[0] is not self.hf_dataset:  # the table was (re)loaded
-        cache = self.__dict__["_pfm_column_views"] = (self.hf_dataset, {})
-    views = cache[1]
     result = {}
     for key, absolute in query_indices.items():
         if key in getattr(self, _meta_attribute).video_keys:
@@ -55,46 +76,48 @@ def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, tor
             if self._absolute_to_relative_idx is None
             else [self._absolute_to_relative_idx[i] for i in absolute]
         )
-        if key not in views:
-            views[key] = self.hf_dataset.select_columns([key])
-        result[key] = torch.stack(views[key][rows][key])
+        if _is_numeric(self, key):
+            result[key] = _tensor_view(self, key)[rows][key]
+        else:  # LeRobot's transform on a view of that column alone
+            views = self.__dict__.setdefault("_pfm_transformed_views", {})
+            if views.get(key, (None,))[0] is not self.hf_dataset:
+                views[key] = (self.hf_dataset, self.hf_dataset.select_columns([key]))
+            result[key] = torch.stack(views[key][1][rows][key])
     return result
 
 
-def enable_column_queries() -> bool:
-    """Route LeRobotDataset's multi-frame queries through per-column views; True if applied.
+def _column_view_as_tensors(self, key: str):
+    """0.7's ``DatasetReader._column_view``: numeric columns in torch format, others LeRobot's."""
+    if _is_numeric(self, key):
+        return _tensor_view(self, key)
+    return _patched[2](self, key)
 
-    Does nothing (and says so in the log) where LeRobot's own query already reads single
-    columns (0.7). Calling it twice is harmless.
-    """
-    global _original_query, _meta_attribute
-    target = compat.slow_chunk_query()
-    if target is None:
-        logging.info(
-            "%s: lerobot %s already reads each chunk key from its own column; nothing to do.",
-            ENV_VAR,
-            compat.LEROBOT_VERSION,
-        )
-        return False
-    owner, _meta_attribute = target
-    if _original_query is None:
-        _original_query = owner._query_hf_dataset
-        owner._query_hf_dataset = _query_by_column
-        logging.info("%s: %s reads each chunk key from its own column view", ENV_VAR, owner.__name__)
+
+def enable_column_queries() -> bool:
+    """Route LeRobotDataset's multi-frame queries through per-column tensor views; True when
+    applied (calling it twice is harmless)."""
+    global _patched, _meta_attribute
+    if _patched is not None:
+        return True
+    owner, method, _meta_attribute = compat.slow_chunk_query()
+    replacement = _query_by_column if method == "_query_hf_dataset" else _column_view_as_tensors
+    _patched = (owner, method, getattr(owner, method))
+    setattr(owner, method, replacement)
+    logging.info("%s: %s.%s reads numeric columns as tensors", ENV_VAR, owner.__name__, method)
     return True
 
 
 def disable_column_queries() -> None:
-    """Put LeRobot's own ``_query_hf_dataset`` back."""
-    global _original_query
-    target = compat.slow_chunk_query()
-    if target is not None and _original_query is not None:
-        target[0]._query_hf_dataset = _original_query
-        _original_query = None
+    """Put LeRobot's own method back."""
+    global _patched
+    if _patched is not None:
+        owner, method, original = _patched
+        setattr(owner, method, original)
+        _patched = None
 
 
 def column_queries_enabled() -> bool:
-    return _original_query is not None
+    return _patched is not None
 
 
 def enable_from_environment() -> bool:

@@ -1,11 +1,7 @@
-"""PFM_FAST_DATASET: LeRobotDataset's chunk queries through column views give the same samples.
-
-On LeRobot 0.7, which reads single columns itself, there is nothing to patch: the switch
-must then leave LeRobot alone."""
+"""PFM_FAST_DATASET: LeRobotDataset's chunk queries through per-column tensor views give the
+same samples, dtypes included, on every supported LeRobot line."""
 
 from __future__ import annotations
-
-import logging
 
 import pytest
 import torch
@@ -31,12 +27,6 @@ def recorded(tmp_path_factory):
     return root
 
 
-SLOW_QUERY = compat.slow_chunk_query()
-needs_slow_query = pytest.mark.skipif(
-    SLOW_QUERY is None, reason=f"lerobot {compat.LEROBOT_VERSION} reads single columns itself"
-)
-
-
 @pytest.fixture
 def restore_lerobot():
     yield
@@ -51,7 +41,6 @@ def load(root, episodes=None):
     )
 
 
-@needs_slow_query
 @pytest.mark.parametrize("episodes", [None, [1]])  # [1]: absolute frame indices differ from rows
 def test_column_queries_give_the_same_samples(recorded, restore_lerobot, episodes):
     dataset = load(recorded, episodes)
@@ -66,6 +55,7 @@ def test_column_queries_give_the_same_samples(recorded, restore_lerobot, episode
             assert got.keys() == expected.keys()
             for key, value in expected.items():
                 if isinstance(value, torch.Tensor):
+                    assert got[key].dtype == value.dtype, (i, key, got[key].dtype, value.dtype)
                     assert got[key].shape == value.shape and torch.equal(got[key], value), (i, key)
                 else:
                     assert got[key] == value, (i, key)
@@ -73,12 +63,11 @@ def test_column_queries_give_the_same_samples(recorded, restore_lerobot, episode
     assert before[-1]["observation.images.front"].shape == (2, 3, 32, 32)
 
 
-@needs_slow_query
 def test_the_views_follow_a_reloaded_table(recorded, restore_lerobot):
     column_queries.enable_column_queries()
     dataset = load(recorded)
     first = dataset[3]["action"]
-    # What LeRobot does after new episodes: 0.4.4's dataset reloads its table, 0.6's reader does.
+    # What LeRobot does after new episodes: 0.4.4's dataset reloads its table, 0.6+'s reader does.
     owner = dataset if compat.LINE == "0.4" else dataset.reader
     reload = owner.load_hf_dataset if compat.LINE == "0.4" else owner._load_hf_dataset
     owner.hf_dataset = reload()
@@ -86,29 +75,23 @@ def test_the_views_follow_a_reloaded_table(recorded, restore_lerobot):
     assert owner.__dict__["_pfm_column_views"][0] is owner.hf_dataset
 
 
-def test_switching_it_on_and_off(monkeypatch, restore_lerobot, caplog):
-    if SLOW_QUERY is None:  # 0.7: the switch is accepted and changes nothing
-        monkeypatch.setenv(column_queries.ENV_VAR, "1")
-        with caplog.at_level(logging.INFO):
-            assert not column_queries.enable_from_environment()
-        assert "already reads each chunk key from its own column" in caplog.text
-        assert not column_queries.column_queries_enabled()
-        return
-    owner = SLOW_QUERY[0]
-    original = owner._query_hf_dataset
+def test_switching_it_on_and_off(monkeypatch, restore_lerobot):
+    owner, method, _ = compat.slow_chunk_query()
+    original = getattr(owner, method)
     for off in ("", "0", "false", "No"):
         monkeypatch.setenv(column_queries.ENV_VAR, off)
         assert not column_queries.enable_from_environment()
-        assert owner._query_hf_dataset is original
+        assert getattr(owner, method) is original
     monkeypatch.setenv(column_queries.ENV_VAR, "maybe")
     with pytest.raises(ValueError, match="PFM_FAST_DATASET must be 1 or 0.*'maybe'"):
         column_queries.enable_from_environment()
 
     monkeypatch.setenv(column_queries.ENV_VAR, "1")
     assert column_queries.enable_from_environment() and column_queries.enable_column_queries()  # twice
-    assert owner._query_hf_dataset is column_queries._query_by_column
+    replacement = getattr(owner, method)
+    assert replacement is not original and replacement in (
+        column_queries._query_by_column,
+        column_queries._column_view_as_tensors,
+    )
     column_queries.disable_column_queries()
-    assert owner._query_hf_dataset is original and not column_queries.column_queries_enabled()
-
-    monkeypatch.setattr(compat, "slow_chunk_query", lambda: None)  # a line that reads columns itself
-    assert not column_queries.enable_column_queries() and owner._query_hf_dataset is original
+    assert getattr(owner, method) is original and not column_queries.column_queries_enabled()
