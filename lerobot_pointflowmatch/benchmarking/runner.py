@@ -578,8 +578,9 @@ class Benchmark:
             if data_dir.exists() and not done.exists() and not self.report_only:
                 move_aside(data_dir)
             if not done.exists():
+                doing = "not recorded (--report-only): " if self.report_only else "recording "
                 step(
-                    f"{task}: recording {self.settings['num_episodes']} expert demos "
+                    f"{task}: {doing}{self.settings['num_episodes']} expert demos "
                     f"(+ the {self.settings['image_camera']} image)"
                 )
             else:
@@ -634,6 +635,8 @@ class Benchmark:
             return
         data_dir = self.demos(task)
         if data_dir is None:
+            if self.report_only and not self.trainings_elsewhere:  # the demos are listed once
+                self.missing.append(where)
             return
         settings = self.settings
         sub = self.run_dir / task / method.name / f"seed{seed}"

@@ -215,7 +215,12 @@ def main(argv: list[str] | None = None) -> None:
     )
     bench.save()
     success_png, k_png = write_report(bench.results, args.results)
-    step(f"wrote {args.results}, {success_png} and {k_png} (runs and results.json in {run_dir})")
+    kept = (
+        f"from the runs of {args.output_dir or args.record}, nothing else written"
+        if args.report_only
+        else f"runs and results.json in {run_dir}"
+    )
+    step(f"wrote {args.results}, {success_png} and {k_png} ({kept})")
     if bench.failures:
         raise SystemExit(f"{len(bench.failures)} run(s) failed: " + "; ".join(bench.failures))
 
