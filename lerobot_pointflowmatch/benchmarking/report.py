@@ -514,15 +514,15 @@ def render_markdown(
         "",
         *(
             [
-                f"Or write it again from the record of its runs (`{results['record']}`: every result and "
-                "the command that made it), running nothing:",
+                f"Or write it again from the record of its runs (`{results['results_json']}`: every result "
+                "and the command that made it), running nothing:",
                 "",
                 "```bash",
-                f"{results['invocation']} --resume --report-only --record {results['record']}",
+                f"{results['invocation']} --resume --report-only --results-json {results['results_json']}",
                 "```",
                 "",
             ]
-            if results.get("record")
+            if results.get("results_json")
             else []
         ),
         f"<details><summary>Every command it ran ({len(results.get('commands', []))})</summary>",

@@ -22,7 +22,7 @@ from datetime import datetime
 from pathlib import Path
 
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.benchmarking import record as run_record
+from lerobot_pointflowmatch.benchmarking import results_file
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, Method, budget_name
 from lerobot_pointflowmatch.cli import (
     EVAL_SEED,
@@ -430,7 +430,7 @@ def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, 
         "success": 100.0 * successes / settings["eval_episodes"],
         "n_episodes": settings["eval_episodes"],
         "eval_seconds": time.perf_counter() - start,
-        "latency_ms": math.nan,
+        "latency_ms": None,  # no policy
     }
 
 
@@ -471,15 +471,15 @@ def record_progress(line: str) -> str | None:
 class Benchmark:
     """The runs of one invocation into ``run_dir``, and their record (:mod:`.record`).
 
-    ``record_path``: a second copy of the record (``--record``), merged in at the start, so a run
+    ``results_copy``: a second copy of the record (``--results-json``), merged in at the start, so a run
     directory that lost its files (or a new one) re-uses every sub-run recorded there complete.
     """
 
     def __init__(
-        self, settings: dict, run_dir: Path, report_only: bool = False, record_path: Path | None = None
+        self, settings: dict, run_dir: Path, report_only: bool = False, results_copy: Path | None = None
     ):
         self.settings, self.run_dir, self.report_only = settings, run_dir, report_only
-        self.record_path = record_path
+        self.results_copy = results_copy
         self.missing: list[str] = []  # with report_only: the runs not finished
         self.failures: list[str] = []
         self.recordings: dict[str, dict] = {}  # task -> its demos' env settings (see demos_recording)
@@ -487,9 +487,9 @@ class Benchmark:
         # Where the demos and trainings are: this run's, or those of --trainings-from (read only).
         self.trainings_elsewhere = bool(settings.get("trainings_from"))
         self.trainings_dir = Path(settings["trainings_from"]) if self.trainings_elsewhere else run_dir
-        self.results = run_record.load(run_dir / run_record.RECORD_FILE)
-        if record_path is not None:
-            self.results = run_record.merge(self.results, run_record.load(record_path))
+        self.results = results_file.load(run_dir / results_file.RESULTS_FILE)
+        if results_copy is not None:
+            self.results = results_file.merge(self.results, results_file.load(results_copy))
         self.results.setdefault("demos", {})
         if not report_only:  # a record's settings are its first save's: --resume checks against them
             self.results["settings"] = settings
@@ -498,14 +498,14 @@ class Benchmark:
         self.touched_demos: set[str] = set()
 
     def save(self) -> None:
-        """Write the record into the run directory and to ``record_path`` (never with
+        """Write the record into the run directory and to ``results_copy`` (never with
         ``report_only``, which writes nothing but the report)."""
         if self.report_only:
             return
-        for path in [self.run_dir / run_record.RECORD_FILE] + (
-            [self.record_path] if self.record_path else []
+        for path in [self.run_dir / results_file.RESULTS_FILE] + (
+            [self.results_copy] if self.results_copy else []
         ):
-            run_record.save(path, self.results, self.touched, self.touched_demos)
+            results_file.save(path, self.results, self.touched, self.touched_demos)
 
     def entry(self, task: str, method: Method, seed: int) -> dict:
         entry = (
@@ -631,7 +631,7 @@ class Benchmark:
         re-using what the record or the run directory holds."""
         where = f"{task} / {method.name} / seed {seed}"
         if self.recorded(task, method, seed):
-            step(f"{where}: every result recorded ({run_record.RECORD_FILE}); re-used")
+            step(f"{where}: every result recorded ({results_file.RESULTS_FILE}); re-used")
             return
         data_dir = self.demos(task)
         if data_dir is None:
@@ -829,7 +829,7 @@ def invocation(argv: list[str] | None) -> str:
         name = arg.split("=", 1)[0]
         if name in ("--resume", "--report-only"):
             continue
-        if name in ("--output-dir", "--note", "--record"):
+        if name in ("--output-dir", "--note", "--results-json"):
             if "=" not in arg and args:
                 args.pop(0)
             continue

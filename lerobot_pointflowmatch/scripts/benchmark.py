@@ -20,8 +20,8 @@ budgets in ``budgets.py``, the report in ``report.py``.
 
 Finished sub-runs (a checkpoint, an ``eval_info.json``, a latency file) are re-used when a
 run is continued with ``--resume``; unfinished ones are moved aside, never deleted. The record
-of the runs (``results.json``, :mod:`lerobot_pointflowmatch.benchmarking.record`; a second copy
-with ``--record``) is enough: every sub-run it holds complete is re-used without its files.
+of the runs (``results.json``, :mod:`lerobot_pointflowmatch.benchmarking.results_file`; a second copy
+with ``--results-json``) is enough: every sub-run it holds complete is re-used without its files.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from lerobot_pointflowmatch.benchmarking import record as run_record
+from lerobot_pointflowmatch.benchmarking import results_file
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, DEFAULT_BUDGET, DEFAULT_RESULTS, METHODS
 from lerobot_pointflowmatch.benchmarking.report import write_report
 from lerobot_pointflowmatch.benchmarking.runner import (
@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
     )
     parser.add_argument(
-        "--record",
+        "--results-json",
         type=Path,
         default=None,
         metavar="JSON",
@@ -148,22 +148,26 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     args.results = args.results or Path(DEFAULT_RESULTS[args.suite])
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
-    if args.report_only and not (args.resume and (args.output_dir or args.record)):
-        raise SystemExit("--report-only needs --resume and the --output-dir or --record of an existing run.")
+    if args.report_only and not (args.resume and (args.output_dir or args.results_json)):
+        raise SystemExit(
+            "--report-only needs --resume and the --output-dir or --results-json of an existing run."
+        )
     if settings["trainings_from"]:
         check_trainings_from(settings)
     manifest = run_dir / "benchmark.json"
-    if args.record is not None and args.record.exists():
+    if args.results_json is not None and args.results_json.exists():
         if not args.resume:
             raise SystemExit(
-                f"{args.record} already holds a record of runs; pass --resume to continue it (its finished "
-                "runs are re-used) or choose another --record (nothing was touched)."
+                f"{args.results_json} already holds a record of runs; pass --resume to continue it (its "
+                "finished runs are re-used) or choose another --results-json (nothing was touched)."
             )
-        changes = budget_changes(run_record.load(args.record).get("settings", {}), settings, FINGERPRINT)
+        changes = budget_changes(
+            results_file.load(args.results_json).get("settings", {}), settings, FINGERPRINT
+        )
         if changes:
             raise SystemExit(
-                f"--record {args.record} holds runs of a different budget ({changes}); finished runs would "
-                "not be comparable. Use another --record."
+                f"--results-json {args.results_json} holds runs of a different budget ({changes}); finished "
+                "runs would not be comparable. Use another --results-json."
             )
     if run_dir.exists():
         if not args.resume:
@@ -186,7 +190,7 @@ def main(argv: list[str] | None = None) -> None:
         manifest.write_text(json.dumps(settings, indent=1))
     methods = [METHODS[name] for name in settings["methods"]]  # every objective's is registered
     start = time.perf_counter()
-    bench = Benchmark(settings, run_dir, report_only=args.report_only, record_path=args.record)
+    bench = Benchmark(settings, run_dir, report_only=args.report_only, results_copy=args.results_json)
     step(
         f"pfm-benchmark, budget {settings['budget']}: tasks {settings['tasks']}, methods "
         f"{[m.name for m in methods]}, seeds {settings['seeds']}, {settings['steps']} steps, in {run_dir}"
@@ -201,22 +205,22 @@ def main(argv: list[str] | None = None) -> None:
     bench.results.update(
         settings=settings,
         machine=machine_info(settings["device"]),
-        run_commits=dict(run_record.training_commits(bench.results)),
+        run_commits=dict(results_file.training_commits(bench.results)),
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,
         # Every CLI of the run, the re-used ones included (a resumed run's own time is less).
-        cli_minutes=run_record.cli_minutes(bench.results),
-        commands=run_record.commands(bench.results),
+        cli_minutes=results_file.cli_minutes(bench.results),
+        commands=results_file.commands(bench.results),
         failures=bench.failures,
-        record=str(args.record) if args.record else None,
+        results_json=str(args.results_json) if args.results_json else None,
         missing=bench.missing,
         note=args.note,
     )
     bench.save()
     success_png, k_png = write_report(bench.results, args.results)
     kept = (
-        f"from the runs of {args.output_dir or args.record}, nothing else written"
+        f"from the runs of {args.output_dir or args.results_json}, nothing else written"
         if args.report_only
         else f"runs and results.json in {run_dir}"
     )

@@ -12,9 +12,8 @@ import pytest
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.benchmarking import budgets as benchmark_budgets
-from lerobot_pointflowmatch.benchmarking import record as run_record
 from lerobot_pointflowmatch.benchmarking import report as benchmark_report
-from lerobot_pointflowmatch.benchmarking import runner
+from lerobot_pointflowmatch.benchmarking import results_file, runner
 from lerobot_pointflowmatch.cli import console_script
 from lerobot_pointflowmatch.scripts import benchmark, quickstart
 
@@ -199,7 +198,7 @@ def test_each_training_records_the_commit_that_made_it():
     runs["pfm_cfm"]["0"]["train_commit"] = runs["pfm_cfm"]["1"]["train_commit"] = "abc1234"
     runs["pfm_ddim"]["0"]["train_commit"] = "def5678+changes"
     runs["random_actions"]["0"] = {"main": {"success": 0.0, "n_episodes": 10}}  # no training
-    commits = run_record.training_commits(results)
+    commits = results_file.training_commits(results)
     assert commits["abc1234"] == 2 and commits["def5678+changes"] == 1
     assert sum(commits.values()) == sum(
         "train_seconds" in entry
@@ -217,27 +216,34 @@ def test_processes_writing_one_record_keep_each_others_runs(tmp_path):
     """Two pfm-benchmark processes in one --output-dir (one per seed): each save writes back the
     sub-runs that process touched and keeps the other's, even the ones it loaded earlier."""
     path = tmp_path / "results.json"
-    first = {"runs": {"close_door": {"pfm_cfm": {"0": {"main": {"success": 10.0}}}}}, "demos": {}}
-    run_record.save(path, first, {("close_door", "pfm_cfm", "0")}, set())
-    second = run_record.load(path)  # the second process starts, sees seed 0's first result
+    first = {
+        "runs": {"close_door": {"pfm_cfm": {"0": {"main": {"success": 10.0, "latency_ms": float("nan")}}}}}
+    }
+    first["demos"] = {}
+    results_file.save(path, first, {("close_door", "pfm_cfm", "0")}, set())
+    second = results_file.load(path)  # the second process starts, sees seed 0's first result
     second["runs"]["close_door"]["pfm_cfm"]["1"] = {"main": {"success": 30.0}}
     first["runs"]["close_door"]["pfm_cfm"]["0"]["k"] = {"1": {"success": 20.0}}
     first["demos"]["close_door"] = {"command": "pfm-record --task close_door", "seconds": 5.0}
-    run_record.save(path, first, {("close_door", "pfm_cfm", "0")}, {"close_door"})
-    run_record.save(path, second, {("close_door", "pfm_cfm", "1")}, set())  # its seed 0 is stale
-    saved = run_record.load(path)
+    results_file.save(path, first, {("close_door", "pfm_cfm", "0")}, {"close_door"})
+    results_file.save(path, second, {("close_door", "pfm_cfm", "1")}, set())  # its seed 0 is stale
+    saved = results_file.load(path)
     assert saved["runs"]["close_door"]["pfm_cfm"]["0"]["k"] == {"1": {"success": 20.0}}
     assert saved["runs"]["close_door"]["pfm_cfm"]["1"]["main"]["success"] == 30.0
     assert saved["demos"]["close_door"]["seconds"] == 5.0
-    assert run_record.cli_minutes(saved) == 5.0 / 60  # results without a command: no CLI
-    assert run_record.commands(saved) == ["pfm-record --task close_door"]
+    assert (
+        "NaN" not in path.read_text()
+        and saved["runs"]["close_door"]["pfm_cfm"]["0"]["main"]["latency_ms"] is None
+    )
+    assert results_file.cli_minutes(saved) == 5.0 / 60  # results without a command: no CLI
+    assert results_file.commands(saved) == ["pfm-record --task close_door"]
     path.write_text("[1, 2]")
     with pytest.raises(SystemExit, match="not a pfm-benchmark record"):
-        run_record.load(path)
+        results_file.load(path)
 
 
 def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(tmp_path):
-    """--record: with every sub-run recorded complete, nothing is recorded, trained or evaluated
+    """--results-json: with every sub-run recorded complete, nothing is recorded, trained or evaluated
     again, whether the run directory is gone or new; a different budget, or a new run onto an
     existing record, is refused."""
     parse = benchmark.build_parser().parse_args
@@ -259,22 +265,33 @@ def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(
     path, results_md = tmp_path / "RESULTS.runs.json", tmp_path / "RESULTS.md"
     path.write_text(json.dumps(record))
     with pytest.raises(SystemExit, match="already holds a record"):
-        benchmark.main([*argv, "--record", str(path)])
+        benchmark.main([*argv, "--results-json", str(path)])
     with pytest.raises(SystemExit, match=r"different budget \(steps"):
-        benchmark.main([*argv, "--steps", "9", "--resume", "--record", str(path)])
+        benchmark.main([*argv, "--steps", "9", "--resume", "--results-json", str(path)])
 
-    benchmark.main([*argv, "--resume", "--report-only", "--record", str(path), "--results", str(results_md)])
+    benchmark.main(
+        [*argv, "--resume", "--report-only", "--results-json", str(path), "--results", str(results_md)]
+    )
     markdown = results_md.read_text()
     assert table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")[0][1] == "50.0"
     assert table_rows(markdown, "CFM / clean chunk success (%), ours")[0][1:] == ["100.0"]
     assert "## Not run yet" not in markdown and "| trainings made at | abc1234 (1) |" in markdown
     assert "lerobot-eval --policy.num_inference_steps=1" in markdown  # the recorded commands
-    assert f"--resume --report-only --record {path}" in markdown
+    assert f"--resume --report-only --results-json {path}" in markdown
     assert json.loads(path.read_text()) == record  # --report-only wrote nothing but the report
 
     run_dir = tmp_path / "new_run"
     benchmark.main(
-        [*argv, "--resume", "--record", str(path), "--output-dir", str(run_dir), "--results", str(results_md)]
+        [
+            *argv,
+            "--resume",
+            "--results-json",
+            str(path),
+            "--output-dir",
+            str(run_dir),
+            "--results",
+            str(results_md),
+        ]
     )
     assert not (run_dir / "close_door" / "data").exists()  # no demos: nothing needed them
     assert json.loads((run_dir / "results.json").read_text())["runs"] == record["runs"]
@@ -295,7 +312,7 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     results_md, runs = tmp_path / "docs" / "RESULTS.md", tmp_path / "runs"
     record = tmp_path / "docs" / "RESULTS.runs.json"
     argv = ["--budget", "ci", "--methods", "pfm_cfm", "diffusion_images", "random_actions", "--ks", "1", "2"]
-    out = ["--results", str(results_md), "--record", str(record)]
+    out = ["--results", str(results_md), "--results-json", str(record)]
     command, env = run_benchmark(tmp_path, [*argv, *out, "--output-dir", str(runs)])
     markdown = results_md.read_text()
     assert "CI-budget smoke run" in markdown

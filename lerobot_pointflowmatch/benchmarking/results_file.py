@@ -15,7 +15,7 @@ Layout::
 It is saved after every result. Several pfm-benchmark processes may run into one
 ``--output-dir`` (one per seed, or a methods study beside the main run): each save re-reads the
 file under a lock and writes back only the sub-runs this process touched, so none overwrites
-another's. ``--record PATH`` keeps a second copy (e.g. beside the report, under version control);
+another's. ``--results-json PATH`` keeps a second copy (e.g. beside the report, under version control);
 ``--resume`` re-uses every sub-run the record holds complete even where the run directory's files
 (checkpoints, ``eval_info.json``) are gone.
 """
@@ -29,7 +29,7 @@ import os
 from collections import Counter
 from pathlib import Path
 
-RECORD_FILE = "results.json"
+RESULTS_FILE = "results.json"
 
 
 def load(path: Path) -> dict:
@@ -89,8 +89,19 @@ def save(path: Path, record: dict, touched: set[tuple[str, str, str]], touched_d
         out |= {k: v for k, v in record.items() if k not in ("runs", "demos", "replaced")}
         out["replaced"] = _union(on_disk.get("replaced", []), record.get("replaced", []))
         temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        temporary.write_text(json.dumps(out, indent=1))
+        temporary.write_text(json.dumps(_without_nan(out), indent=1, allow_nan=False))
         temporary.replace(path)
+
+
+def _without_nan(value):
+    """``value`` with every NaN as None: the file stays standard JSON (jq, JavaScript read it)."""
+    if isinstance(value, float) and value != value:
+        return None
+    if isinstance(value, dict):
+        return {k: _without_nan(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_without_nan(v) for v in value]
+    return value
 
 
 def _union(a: list, b: list) -> list:
