@@ -469,10 +469,11 @@ def record_progress(line: str) -> str | None:
 
 
 class Benchmark:
-    """The runs of one invocation into ``run_dir``, and their record (:mod:`.record`).
+    """The runs of one invocation into ``run_dir``, and their record (:mod:`.results_file`).
 
-    ``results_copy``: a second copy of the record (``--results-json``), merged in at the start, so a run
-    directory that lost its files (or a new one) re-uses every sub-run recorded there complete.
+    ``results_copy``: a second copy of the record (``--results-json``), merged in at the start,
+    so a run directory that lost its files (or a new one) re-uses every sub-run recorded there
+    complete.
     """
 
     def __init__(
