@@ -42,16 +42,18 @@ _patched: tuple[type, str, object] | None = None  # (class, method, LeRobot's ow
 _meta_attribute = "meta"  # where the patched class keeps the dataset's metadata
 
 
-def _tensor_view(self, key: str):
-    """A single-column view of ``self.hf_dataset`` in ``datasets``' torch format, cached per
-    table (a reloaded table gets new views)."""
+def _column_view(self, key: str, as_tensors: bool):
+    """A single-column view of ``self.hf_dataset``, in ``datasets``' torch format
+    (``as_tensors``) or with LeRobot's own transform, cached per table (a reloaded table gets
+    new views)."""
     cache = self.__dict__.get("_pfm_column_views")
     if cache is None or cache[0] is not self.hf_dataset:
         cache = self.__dict__["_pfm_column_views"] = (self.hf_dataset, {})
     views = cache[1]
-    if key not in views:
-        views[key] = self.hf_dataset.select_columns([key]).with_format("torch")
-    return views[key]
+    if (key, as_tensors) not in views:
+        view = self.hf_dataset.select_columns([key])
+        views[key, as_tensors] = view.with_format("torch") if as_tensors else view
+    return views[key, as_tensors]
 
 
 def _is_numeric(self, key: str) -> bool:
@@ -77,19 +79,16 @@ def _query_by_column(self, query_indices: dict[str, list[int]]) -> dict[str, tor
             else [self._absolute_to_relative_idx[i] for i in absolute]
         )
         if _is_numeric(self, key):
-            result[key] = _tensor_view(self, key)[rows][key]
+            result[key] = _column_view(self, key, as_tensors=True)[rows][key]
         else:  # LeRobot's transform on a view of that column alone
-            views = self.__dict__.setdefault("_pfm_transformed_views", {})
-            if views.get(key, (None,))[0] is not self.hf_dataset:
-                views[key] = (self.hf_dataset, self.hf_dataset.select_columns([key]))
-            result[key] = torch.stack(views[key][1][rows][key])
+            result[key] = torch.stack(_column_view(self, key, as_tensors=False)[rows][key])
     return result
 
 
 def _column_view_as_tensors(self, key: str):
     """0.7's ``DatasetReader._column_view``: numeric columns in torch format, others LeRobot's."""
     if _is_numeric(self, key):
-        return _tensor_view(self, key)
+        return _column_view(self, key, as_tensors=True)
     return _patched[2](self, key)
 
 
