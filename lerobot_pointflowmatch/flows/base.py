@@ -111,8 +111,8 @@ class FlowObjective(ABC):
         action_layout: ``layout``.
         output_layout: the blocks of the network output (its width is ``output_layout.dim``)
             and of the unreduced loss, which the model weights per block. The action layout
-            itself unless the objective outputs something else (cfm_so3: an angular velocity
-            for each rot6d block).
+            itself unless the objective outputs something else (cfm_so3 predicting velocities:
+            an angular velocity for each rot6d block).
     """
 
     config_class: ClassVar[type[ObjectiveConfig]]

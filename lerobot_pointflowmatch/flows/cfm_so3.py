@@ -8,14 +8,22 @@ rig) flows along geodesics of SO(3) (:class:`.paths.SO3GeodesicPath`):
   (see :class:`geometry.so3.IGSO3`);
 - path ``R_t = R0 Exp(t w)`` with ``w = Log(R0^T R1)``, the shortest geodesic to the demo
   rotation ``R1``;
-- target: the body-frame angular velocity ``R_t^T dR_t/dt = w``, constant along the path;
-- inference: Euler steps ``R <- R Exp(v dt)``, starting from a fresh ``R0``.
+- inference: Euler steps ``R <- R Exp(omega dt)`` along a body angular velocity ``omega``,
+  starting from a fresh ``R0``.
 
-The network reads the action layout (rot6d of each ``R_t`` in its block) and outputs the same
-blocks with an angular velocity (3) in place of each rot6d (6): 7 values per step for the 10-D
-end effector. ``prediction_type`` applies to the Euclidean outputs only ("velocity" or the
-clean "sample", as in :mod:`flows.cfm`); the rotation outputs are always body angular
-velocities. A layout without a rot6d block is refused.
+``prediction_type`` applies to every block, rotations included, so the two parametrizations
+are those of :mod:`flows.cfm` carried over to SO(3):
+
+- ``velocity`` (the paper's): the network outputs an angular velocity (3) in place of each
+  rot6d (6), 7 values per step for the 10-D end effector, regressed on the path's body-frame
+  angular velocity ``R_t^T dR_t/dt = w`` (constant along the path);
+- ``sample``: the network outputs its estimate of the clean chunk in the action layout, the
+  rotation as rot6d, regressed on the demo's rot6d; the angular velocity it stands for is
+  ``Log(R_t^T R1_hat) / (1 - t)`` (``R1_hat`` its rot6d by Gram-Schmidt), which for the true
+  ``R1`` is ``w`` again (``R_t^T R1 = Exp((1 - t) w)``). k = 1 returns the clean estimate.
+
+The network reads the action layout (rot6d of each ``R_t`` in its block) either way.
+A layout without a rot6d block is refused.
 
 The rot6d action dimensions must reach this objective as real rotations: the config declares
 them in ``raw_action_dims`` and the processor factory leaves them un-normalized.
@@ -38,6 +46,7 @@ from lerobot_pointflowmatch.flows.cfm import (
 )
 from lerobot_pointflowmatch.flows.paths import SO3GeodesicPath
 from lerobot_pointflowmatch.flows.solvers import euler
+from lerobot_pointflowmatch.geometry import so3
 from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ROT6D, ROTVEC, ActionLayout
 from lerobot_pointflowmatch.geometry.rotations import (
     matrix_to_rot6d,
@@ -54,7 +63,8 @@ ROTATION_TOLERANCE = 1e-3
 class SO3CFMConfig(CFMConfig):
     """CFM with each rot6d block flowing along SO(3) geodesics from an IGSO(3) start; the rest as cfm.
 
-    The fields of :class:`CFMConfig` (``prediction_type`` for the Euclidean blocks only), and:
+    The fields of :class:`CFMConfig` (``prediction_type`` for every block, rotations included:
+    see the module docstring), and:
 
     Attributes:
         noise_scale: eps of the IGSO(3) start rotations. The default 2.0 is close to uniform
@@ -90,18 +100,22 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
     def __init__(self, config: SO3CFMConfig | None = None, layout: ActionLayout = EE_LAYOUT):
         super().__init__(config, layout)
         self.rotation_path = SO3GeodesicPath(self.config.noise_scale)
-        self.output_layout = ActionLayout.from_blocks(
-            [
-                (_rotvec_name(b.name), ROTVEC, 3, b.weight)
-                if b.kind == ROT6D
-                else (b.name, b.kind, b.width, b.weight)
-                for b in layout.blocks
-            ]
-        )
+        self.predicts_velocity = self.config.prediction_type == "velocity"
+        # The output's rotation blocks: angular velocities, or the clean rot6d (the action layout).
+        self._output_rotation = ROTVEC if self.predicts_velocity else ROT6D
+        if self.predicts_velocity:
+            self.output_layout = ActionLayout.from_blocks(
+                [
+                    (_rotvec_name(b.name), ROTVEC, 3, b.weight)
+                    if b.kind == ROT6D
+                    else (b.name, b.kind, b.width, b.weight)
+                    for b in layout.blocks
+                ]
+            )
         self._rot6d_dims = layout.dims_of(ROT6D)
         self._euclidean_index = _index_except(layout, ROT6D)
-        self._rotvec_dims = self.output_layout.dims_of(ROTVEC)
-        self._output_euclidean_index = _index_except(self.output_layout, ROTVEC)
+        self._output_rotation_dims = self.output_layout.dims_of(self._output_rotation)
+        self._output_euclidean_index = _index_except(self.output_layout, self._output_rotation)
 
     # ------------------------------------------------------------------ helpers
     def euclidean_part(self, x: Tensor) -> Tensor:
@@ -145,7 +159,12 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
         """
         out = net(self._net_input(euclidean, rotation), t * self.config.time_scale, cond)
         v = out.index_select(-1, self._output_euclidean_index.to(out.device))
-        omega = torch.stack([out[..., dims] for dims in self._rotvec_dims], dim=-2)
+        rotation_out = torch.stack([out[..., dims] for dims in self._output_rotation_dims], dim=-2)
+        if self.predicts_velocity:
+            omega = rotation_out
+        else:  # the clean rotations' rot6d: the geodesic's velocity towards them
+            remaining = (1 - t).clamp(min=1e-3)[:, None, None, None]  # (B, 1, 1, 1)
+            omega = so3.relative_rotvec(rotation, rot6d_to_matrix(rotation_out)) / remaining
         return velocity_from_output(self.config.prediction_type, v, euclidean, t), omega
 
     def loss(self, net: VelocityNet, actions: Tensor, cond: Tensor) -> Tensor:
@@ -167,7 +186,11 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
         r_t, w = self.rotation_path.interpolate(r0, r1, t)
         out = net(self._net_input(e_t, r_t), t * self.config.time_scale, cond)
         e_target = regression_target(self.config.prediction_type, e1, e_velocity)
-        target = self._assemble(self.output_layout, e_target, list(w.unbind(-2)), ROTVEC)
+        if self.predicts_velocity:
+            r_target = list(w.unbind(-2))
+        else:
+            r_target = [matrix_to_rot6d(r1[..., i, :, :]) for i in range(r1.shape[-3])]
+        target = self._assemble(self.output_layout, e_target, r_target, self._output_rotation)
         return (out - target) ** 2
 
     def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:

@@ -36,7 +36,7 @@ import torch
 from torch import Tensor
 
 EUCLIDEAN, ROT6D, GRIPPER = "euclidean", "rot6d", "gripper"
-ROTVEC = "rotvec"  # an SO(3) tangent vector: the network output of cfm_so3 for a rot6d block
+ROTVEC = "rotvec"  # an SO(3) tangent vector: cfm_so3's velocity output for a rot6d block
 KINDS = (EUCLIDEAN, ROT6D, GRIPPER)
 FIXED_WIDTHS = {ROT6D: 6, GRIPPER: 1, ROTVEC: 3}
 DEFAULT_WEIGHTS = {EUCLIDEAN: 1.0, ROT6D: 1.0, GRIPPER: 0.1}

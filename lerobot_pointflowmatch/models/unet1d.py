@@ -71,8 +71,9 @@ class ConditionalUnet1d(nn.Module):
 
     Args:
         action_dim: D, channels of the action sequence.
-        out_dim: channels of the output (default D); e.g. 7 for the SO(3) objective, whose
-            input is the 10-D layout and whose output has an angular velocity for rot6d.
+        out_dim: channels of the output (default D); e.g. 7 for the SO(3) objective predicting
+            velocities, whose input is the 10-D layout and whose output has an angular velocity
+            for rot6d.
         cond_dim: size of the global condition (encoded observation history).
         down_dims: channel widths per level; the sequence is halved between levels, so the
             horizon must be divisible by ``2 ** (len(down_dims) - 1)``.

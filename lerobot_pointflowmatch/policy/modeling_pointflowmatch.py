@@ -52,7 +52,7 @@ class PointFlowMatchModel(nn.Module):
         output = self.objective.output_layout
         self.velocity_net = ConditionalUnet1d(
             action_dim=config.layout.dim,
-            out_dim=output.dim,  # cfm_so3: an angular velocity (3) in place of each rot6d (6)
+            out_dim=output.dim,  # cfm_so3 / velocity: an angular velocity (3) per rot6d (6)
             cond_dim=self.cond_dim,
             down_dims=config.down_dims,
             kernel_size=config.kernel_size,
@@ -83,7 +83,7 @@ class PointFlowMatchModel(nn.Module):
             The scalar loss (the weighted mean over the output's dimensions) and a dict of
             per-block losses for logging, ``loss_<block name>`` for each block of the
             objective's ``output_layout`` (``loss_xyz``, ``loss_rot6d``, ``loss_gripper`` for
-            the end effector; ``loss_rotvec`` for its rotation under cfm_so3).
+            the end effector; ``loss_rotvec`` for its rotation under cfm_so3 predicting velocities).
         """
         per_element = self.objective.loss(self.velocity_net, actions, self.condition(state, cloud))
         if pad is not None:
@@ -264,6 +264,24 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
             logging.warning("Checkpoint has no EMA weights; starting the EMA from the trained weights.")
             state.update(
                 {f"ema_model.{k[len('model.') :]}": v for k, v in state.items() if k.startswith("model.")}
+            )
+        expected = model.state_dict()
+        resized = [k for k, v in state.items() if k in expected and v.shape != expected[k].shape]
+        if resized:
+            hint = ""
+            objective = model.config.objective
+            if objective.type == "cfm_so3" and objective.prediction_type == "sample":
+                hint = (
+                    " cfm_so3 with prediction_type='sample' predicts the clean rotation (rot6d) since "
+                    "2026-12-17; a checkpoint of the older code, whose network output an angular "
+                    "velocity there, must be trained again."
+                )
+            raise RuntimeError(
+                f"Checkpoint {model_file} does not match this PointFlowMatch config: "
+                + ", ".join(
+                    f"{k} is {tuple(state[k].shape)}, not {tuple(expected[k].shape)}" for k in resized[:4]
+                )
+                + f".{hint}"
             )
         missing, unexpected = model.load_state_dict(state, strict=False)
         if missing or unexpected:

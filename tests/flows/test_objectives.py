@@ -21,7 +21,7 @@ from lerobot_pointflowmatch.flows import (
     objective_configs,
 )
 from lerobot_pointflowmatch.geometry import so3
-from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
+from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d, orthonormalize_rot6d, rot6d_to_matrix
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
 from lerobot_pointflowmatch.policy.modeling_pointflowmatch import make_objective
 
@@ -54,16 +54,19 @@ def end_effector_target(batch: int = 1) -> torch.Tensor:
 @pytest.mark.parametrize("prediction", ["velocity", "sample"])
 def test_so3_ideal_velocity_lands_on_the_target_for_any_k(prediction):
     """A network giving the exact conditional velocity towards one target (body angular
-    velocity Log(R_t^T R1) / (1 - t) for the rotation) reaches it with any number of Euler
-    steps, also from a start a half-turn away. Integrating in the space frame would not."""
+    velocity Log(R_t^T R1) / (1 - t) for the rotation), or the target itself when it predicts
+    the clean chunk, reaches it with any number of Euler steps, also from a start a half-turn
+    away. Integrating in the space frame would not."""
     target = end_effector_target()
     r1 = rot6d_to_matrix(target[..., 3:9])
     objective = SO3CFM(SO3CFMConfig(prediction_type=prediction, integration_schedule="exponential"))
 
     def ideal(x, time, cond):
+        if prediction == "sample":
+            return target.expand_as(x)
         t = (time / objective.config.time_scale)[:, None, None]
         e, e1 = objective.euclidean_part(x), objective.euclidean_part(target)
-        v = (e1 - e) / (1 - t) if prediction == "velocity" else e1.expand_as(e)
+        v = (e1 - e) / (1 - t)
         omega = so3.relative_rotvec(rot6d_to_matrix(x[..., 3:9]), r1) / (1 - t)
         return torch.cat([v[..., :3], omega, v[..., 3:]], dim=-1)
 
@@ -104,6 +107,26 @@ def test_so3_loss_uses_the_geodesic_and_the_body_frame_target():
     torch.testing.assert_close(loss[..., out["rotvec"]], w**2, atol=1e-5, rtol=0)
     torch.testing.assert_close(loss[..., out["xyz"]], (e1 - e0)[..., :3] ** 2)
     torch.testing.assert_close(loss[..., out["gripper"]], (e1 - e0)[..., 3:] ** 2)
+
+
+def test_so3_clean_chunk_loss_regresses_the_demo_and_k1_returns_the_estimate():
+    """prediction_type="sample" on SO(3): the output is the action layout (rotation as rot6d),
+    regressed on the demo chunk itself; at k = 1 the sample is the network's estimate, its
+    rot6d made a rotation by Gram-Schmidt."""
+    target = end_effector_target(batch=2)
+    objective = SO3CFM(SO3CFMConfig(prediction_type="sample"))
+    out = {b.name: b.dims for b in objective.output_layout.blocks}
+    assert list(out) == ["xyz", "rot6d", "gripper"] and objective.output_layout.dim == 10
+    loss = objective.loss(lambda x, t, c: torch.zeros_like(x), target, torch.zeros(2, 1))
+    assert loss.shape == (2, H, 10)
+    torch.testing.assert_close(loss, target**2, atol=1e-6, rtol=0)
+
+    estimate = torch.randn(1, H, 10, generator=torch.Generator().manual_seed(3))  # not a rotation
+    sample = objective.sample(lambda x, t, c: estimate.expand_as(x), torch.zeros(3, 1), (H, 10), num_steps=1)
+    expected = torch.cat(
+        [estimate[..., :3], orthonormalize_rot6d(estimate[..., 3:9]), estimate[..., 9:]], dim=-1
+    ).expand(3, -1, -1)
+    torch.testing.assert_close(sample, expected, atol=1e-5, rtol=0)
 
 
 def test_so3_refuses_normalized_rotations():
@@ -245,15 +268,18 @@ def test_ddim_loss_regresses_the_noise_at_integer_timesteps():
 SETTINGS = {
     "cfm": CFMConfig(time_scale=5.0),
     "cfm_so3": SO3CFMConfig(noise_scale=0.7, time_scale=5.0),
+    "cfm_so3_velocity": SO3CFMConfig(noise_scale=0.7, time_scale=5.0, prediction_type="velocity"),
     "ddim": DDIMConfig(train_steps=50),
 }
 
 
 @pytest.mark.parametrize(
-    "objective, cls, out_dim", [("cfm", EuclideanCFM, 10), ("cfm_so3", SO3CFM, 7), ("ddim", DDIM, 10)]
+    "objective, cls, out_dim",
+    [("cfm", EuclideanCFM, 10), ("cfm_so3", SO3CFM, 10), ("cfm_so3_velocity", SO3CFM, 7), ("ddim", DDIM, 10)],
 )
 def test_make_objective_builds_each_from_the_config(objective, cls, out_dim):
     config = tiny_config(objective=SETTINGS[objective])
+    objective = objective.removesuffix("_velocity")
     built = make_objective(config)
     assert type(built) is cls and objective_configs()[objective] is type(SETTINGS[objective])
     assert built.output_layout.dim == out_dim and config.objective.type == objective
@@ -298,7 +324,7 @@ def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
     )
     assert bool(torch.isfinite(loss)) and set(info) == {
         "loss_xyz",
-        "loss_rotvec" if objective == "cfm_so3" else "loss_rot6d",
+        "loss_rot6d",  # every objective's default predicts the clean chunk, rot6d included
         "loss_gripper",
     }
 
@@ -327,7 +353,8 @@ def test_invalid_objective_fields_say_what_to_change(changes, message):
 
 
 def test_loss_weights_follow_the_objective_layout():
-    config = tiny_config(objective="cfm_so3", action_layout="xyz:3*2, rot6d*3, gripper*5")
+    velocity = SO3CFMConfig(prediction_type="velocity")
+    config = tiny_config(objective=velocity, action_layout="xyz:3*2, rot6d*3, gripper*5")
     policy, _, _ = build(config, episode_samples(range(1), config))
     np.testing.assert_array_equal(policy.model.loss_weights.numpy(), [2, 2, 2, 3, 3, 3, 5])
     assert policy.model.velocity_net.final[-1].out_channels == 7

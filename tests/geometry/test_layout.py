@@ -8,6 +8,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from policy_helpers import tiny_config
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
+from lerobot_pointflowmatch.flows import SO3CFMConfig
 from lerobot_pointflowmatch.geometry.layout import (
     EE_LAYOUT,
     EE_NAMES,
@@ -151,9 +152,14 @@ def test_dataset_metadata_declares_the_layout_unless_the_config_does():
     assert declared.action_layout == "pose:10"  # the user's declaration wins
 
 
-@pytest.mark.parametrize("objective, out_channels", [("cfm", 20), ("ddim", 20), ("cfm_so3", 14)])
+@pytest.mark.parametrize(
+    "objective, out_channels",
+    [("cfm", 20), ("ddim", 20), ("cfm_so3", 20), ("cfm_so3_velocity", 14)],
+)
 def test_bimanual_layout_sizes_the_network_and_logs_each_block(objective, out_channels):
-    config = joint_config(20, action_layout=BIMANUAL_SPEC, objective=objective)
+    """cfm_so3 predicting velocities outputs an angular velocity (3) per rot6d block (6)."""
+    chosen = SO3CFMConfig(prediction_type="velocity") if objective == "cfm_so3_velocity" else objective
+    config = joint_config(20, action_layout=BIMANUAL_SPEC, objective=chosen)
     policy = PointFlowMatchPolicy(config)
     assert policy.model.velocity_net.final[-1].out_channels == out_channels
     rot = torch.linalg.qr(torch.randn(2, 8, 2, 3, 3)).Q  # real rotations for cfm_so3's check
@@ -167,7 +173,7 @@ def test_bimanual_layout_sizes_the_network_and_logs_each_block(objective, out_ch
         "action": actions,
     }
     loss, info = policy.forward(batch)
-    rotation = "rotvec" if objective == "cfm_so3" else "rot6d"
+    rotation = "rotvec" if objective == "cfm_so3_velocity" else "rot6d"
     assert bool(torch.isfinite(loss))
     assert set(info) == {
         f"loss_{side}_{part}" for side in ("left", "right") for part in ("xyz", rotation, "gripper")

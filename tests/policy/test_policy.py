@@ -10,7 +10,7 @@ import torch
 from policy_helpers import N_POINTS, build, episode_samples, tiny_config, train
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
-from lerobot_pointflowmatch.flows import CFMConfig
+from lerobot_pointflowmatch.flows import CFMConfig, SO3CFMConfig
 from lerobot_pointflowmatch.geometry.rotations import rot6d_to_matrix
 
 
@@ -111,6 +111,20 @@ def test_save_and_reload_reproduces_actions(trained, tmp_path):
     pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(tmp_path))
     after = rollout(loaded, pre2, post2, samples, seed=7)
     torch.testing.assert_close(after, before, atol=0, rtol=0)
+
+
+def test_a_checkpoint_whose_network_has_another_width_is_refused_with_the_reason(tmp_path):
+    """A cfm_so3 checkpoint of the code before the clean-rotation parametrization (7-wide output
+    under prediction_type="sample") must not load into today's 10-wide network."""
+    import json
+
+    config = tiny_config(objective=SO3CFMConfig(prediction_type="velocity"))
+    PointFlowMatchPolicy(config).save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    saved["objective"]["prediction_type"] = "sample"
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(RuntimeError, match=r"is \(7, .*must be trained again"):
+        PointFlowMatchPolicy.from_pretrained(tmp_path)
 
 
 def test_reload_in_a_fresh_process(trained, tmp_path):
