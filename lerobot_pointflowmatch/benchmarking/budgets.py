@@ -137,6 +137,11 @@ class Budget:
     # periodic_episodes episodes (DP3: 20), beside the final checkpoint's evaluation; 0: none.
     periodic_evals: int = 0
     periodic_episodes: int = 20
+    # Episodes each lerobot-eval runs side by side in one process (a SyncVectorEnv: one policy
+    # call acts in all). Same episodes and seeds as one at a time. Meta-World, which calls the
+    # policy every 3 steps, evaluates in half the time with 10; the Panda (every 8 steps, four
+    # cameras) gains nothing, since finished episodes keep stepping until their batch is done.
+    eval_batch_size: int = 1
 
 
 BUDGETS: dict[str, Budget] = {
@@ -263,6 +268,7 @@ BUDGETS["metaworld_ci"] = replace(
     diffusion_flags=tuple(f for f in METAWORLD_DIFFUSION_FLAGS if "crop_shape" not in f),  # 64 px images
     periodic_evals=2,
     periodic_episodes=1,
+    eval_batch_size=10,
 )
 BUDGETS["metaworld"] = Budget(
     description="DP3's 12 tasks x 3 seeds for PointFlowMatch (CFM) on a 2-core CPU in a night: 10 "
@@ -290,6 +296,7 @@ BUDGETS["metaworld"] = Budget(
     methods=("pfm_cfm", "random_actions", "expert"),
     periodic_evals=10,
     periodic_episodes=10,
+    eval_batch_size=10,
 )
 # The methods study (issue: DDIM, the image baseline and every parametrization on at least 4
 # tasks, k swept for each): the metaworld budget's trainings on one task of each difficulty

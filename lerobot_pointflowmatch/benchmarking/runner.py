@@ -55,6 +55,8 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     budget = BUDGETS[name]
     pick = lambda value, default: default if value is None else value  # noqa: E731
     tasks = [suite.check_task(t) for t in pick(args.tasks, budget.tasks)]
+    if getattr(args, "eval_batch_size", None) is not None and args.eval_batch_size < 1:
+        raise ValueError(f"--eval-batch-size must be >= 1, got {args.eval_batch_size}")
     settings = {
         "suite": args.suite,
         "budget": name,
@@ -81,6 +83,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "periodic_evals": pick(getattr(args, "periodic_evals", None), budget.periodic_evals),
         "periodic_episodes": pick(getattr(args, "periodic_episodes", None), budget.periodic_episodes),
         "eval_seed": EVAL_SEED,
+        "eval_batch_size": pick(getattr(args, "eval_batch_size", None), budget.eval_batch_size),
         "trainings_from": str(args.trainings_from) if args.trainings_from else None,
     }
     return settings
@@ -124,7 +127,13 @@ TRAINING_FINGERPRINT = (
     "periodic_evals",
 )
 # What a manifest written before a setting existed stands for.
-SETTING_DEFAULTS = {"objective_flags": {}, "suite": "panda", "periodic_evals": 0, "periodic_episodes": 20}
+SETTING_DEFAULTS = {
+    "objective_flags": {},
+    "suite": "panda",
+    "periodic_evals": 0,
+    "periodic_episodes": 20,
+    "eval_batch_size": 1,  # runs before batched evaluations
+}
 FINGERPRINT = (
     *TRAINING_FINGERPRINT,
     "eval_episodes",
@@ -270,10 +279,15 @@ def eval_command(
 ) -> list[str]:
     """``recording``: the demos' env settings, so the evaluation's clouds are made as theirs were;
     ``episodes``: other than the budget's ``eval_episodes`` (the periodic evaluations');
-    ``videos``: the episodes whose video frames are rendered."""
+    ``videos``: the episodes whose video frames are rendered. The episodes run in batches of
+    the budget's ``eval_batch_size``, side by side in one process (async workers would each
+    import the whole stack); each env of a batch renders its first ``videos // batch`` episodes,
+    so a batched periodic evaluation renders none."""
     from lerobot_pointflowmatch.data.recording_settings import eval_env_flags
 
     length = settings["episode_length"]
+    n_episodes = episodes or settings["eval_episodes"]
+    batch = max(1, min(settings.get("eval_batch_size", SETTING_DEFAULTS["eval_batch_size"]), n_episodes))
     return [
         console_script("lerobot-eval"),
         f"--policy.path={checkpoint}",
@@ -281,9 +295,10 @@ def eval_command(
         *([f"--policy.num_inference_steps={k}"] if k is not None else []),
         *eval_env_flags(recording, images=method.images),
         *([f"--env.episode_length={length}"] if length else []),
-        f"--eval.n_episodes={episodes or settings['eval_episodes']}",
-        "--eval.batch_size=1",
-        f"--env.video_episodes={videos}",
+        f"--eval.n_episodes={n_episodes}",
+        f"--eval.batch_size={batch}",
+        "--eval.use_async_envs=false",
+        f"--env.video_episodes={videos // batch}",
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
     ]

@@ -95,6 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--episode-length", type=int, default=None, help="evaluation time limit (ticks)")
     parser.add_argument("--num-workers", type=int, default=None, help="lerobot-train data-loader workers")
+    parser.add_argument(
+        "--eval-batch-size",
+        type=int,
+        default=None,
+        help="episodes each lerobot-eval runs side by side in one process (default: the budget's, "
+        "Meta-World 10, the Panda 1)",
+    )
     parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of every CLI")
     parser.add_argument("--device", default="cpu", help="--policy.device of training and evaluation")
     parser.add_argument(

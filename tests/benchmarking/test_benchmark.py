@@ -415,6 +415,26 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
         assert "--env.cloud.table_clearance=null" in command and "--env.cloud.camera_height=96" in command
         assert "--env.episode_length=10" in command and "--policy.num_inference_steps=2" in command
         assert ("--env.image_cameras=[front]" in command) == images
+    # Batched: each env of the batch renders its share of lerobot-eval's 10 videos, in whole
+    # batches; never more envs than episodes. One at a time: the first 10 episodes.
+    batched = settings | {"eval_batch_size": 5, "eval_episodes": 50}
+    command = runner.eval_command(batched, method, recording, checkpoint, tmp_path / "eval", k=None)
+    assert {"--eval.batch_size=5", "--eval.use_async_envs=false", "--env.video_episodes=2"} <= set(command)
+    periodic = runner.eval_command(batched, method, recording, checkpoint, tmp_path / "p", None, 10, 1)
+    assert {"--eval.batch_size=5", "--env.video_episodes=0", "--eval.n_episodes=10"} <= set(periodic)
+    few = runner.eval_command(batched, method, recording, checkpoint, tmp_path / "f", None, 3, 1)
+    assert {"--eval.batch_size=3", "--env.video_episodes=0"} <= set(few)
+    alone = settings | {"eval_batch_size": 1}
+    periodic = runner.eval_command(alone, method, recording, checkpoint, tmp_path / "p", None, 10, 1)
+    assert {"--eval.batch_size=1", "--env.video_episodes=1"} <= set(periodic)
+    parse = benchmark.build_parser().parse_args
+    assert settings["eval_batch_size"] == 1  # the Panda's budgets: one episode at a time
+    assert runner.resolve_settings(parse(["--suite", "metaworld"]))["eval_batch_size"] == 10
+    assert runner.resolve_settings(parse(["--budget", "ci", "--eval-batch-size", "4"]))["eval_batch_size"] == 4
+    with pytest.raises(ValueError, match="--eval-batch-size must be >= 1"):
+        runner.resolve_settings(
+            benchmark.build_parser().parse_args(["--budget", "ci", "--eval-batch-size", "0"])
+        )
     kwargs = runner.evaluation_env(recording, images=False)
     assert kwargs["cloud"]["table_clearance"] is None and kwargs["cloud"]["camera_height"] == 96
     assert kwargs["image_cameras"] == () and kwargs["task"] == "close_door"
@@ -589,9 +609,11 @@ def test_metaworld_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     cfm = saved["pfm_cfm"]["0"]
     assert set(cfm["k"]) == {"1"} and len(cfm["periodic"]) == 2  # the ci budget's periodic evaluations
     assert all(r["n_episodes"] == 1 for r in cfm["periodic"].values())
-    # Only the videos lerobot-eval keeps are rendered: its first 10, a periodic evaluation's first.
+    # Only the videos lerobot-eval keeps are rendered: its first 10 (here both episodes side by
+    # side, 5 each at most), a periodic evaluation's first (one episode).
     cfm_dir = runs / "drawer-open-v3" / "pfm_cfm" / "seed0"
-    assert "--env.video_episodes=10" in (cfm_dir / "eval.command.txt").read_text()
+    main_eval = (cfm_dir / "eval.command.txt").read_text()
+    assert "--env.video_episodes=5 " in main_eval and "--eval.batch_size=2 " in main_eval
     for command in cfm_dir.glob("periodic_*.command.txt"):
         assert "--env.video_episodes=1 " in command.read_text()
     assert cfm["main"]["latency_ms"] > 0 and saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
