@@ -481,6 +481,8 @@ def render_markdown(
         lines += [f"- `{m}`" for m in results["missing"]] + [""]
     if results.get("skipped"):
         lines += ["## Skipped", ""] + [f"- {f}" for f in results["skipped"]] + [""]
+    if results.get("replaced"):
+        lines += replaced_section(results["replaced"])
     lines += [
         "## Notes",
         "",
@@ -553,6 +555,25 @@ METAWORLD_NOTES = [
     "horizon 4, 2 observations, 3 executed actions, 200-step episodes that succeed at their "
     "first successful step.",
 ]
+
+
+def replaced_section(replaced: list[dict]) -> list[str]:
+    """``## Replaced runs``: sub-runs trained again (checkpoint lost, or the method changed); their
+    old results are in the record, never in the tables above."""
+    lines = [
+        "## Replaced runs",
+        "",
+        "Trained again; the tables above hold only the new training's results. The old ones stay in "
+        "the record (`replaced`):",
+        "",
+    ]
+    for old in replaced:
+        entry = old.get("entry", {})
+        main = entry.get("main", {}).get("success")
+        shown = f"{main:.0f} % at the default k" if main is not None else "no final result"
+        why = old.get("why") or "its checkpoint was gone with results missing"
+        lines.append(f"- {old['task']} / {old['method']} / seed {old['seed']}: {shown}; {why}.")
+    return lines + [""]
 
 
 def plot(results: dict, success_png: Path, k_png: Path) -> None:

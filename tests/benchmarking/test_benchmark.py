@@ -365,6 +365,25 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     assert after["replaced"][0]["entry"] == kept["runs"]["close_door"]["pfm_cfm"]["0"]
     assert set(after["runs"]["close_door"]["pfm_cfm"]["0"]["k"]) == {"1", "2"}
     assert after["runs"]["close_door"]["diffusion_images"] == kept["runs"]["close_door"]["diffusion_images"]
+    assert "## Replaced runs" in results_md.read_text()  # the report says which runs were trained again
+
+
+def test_the_report_lists_replaced_runs_with_their_old_result_and_why():
+    replaced = [
+        {"task": "open_drawer", "method": "pfm_cfm_so3", "seed": "0", "entry": {"main": {"success": 6.0}},
+         "why": "trained with the old parametrization"},
+        {"task": "close_door", "method": "pfm_cfm", "seed": "1", "entry": {"k": {"1": {"success": 50.0}}}},
+    ]  # fmt: skip
+    lines = benchmark_report.replaced_section(replaced)
+    assert lines[0] == "## Replaced runs"
+    assert (
+        "- open_drawer / pfm_cfm_so3 / seed 0: 6 % at the default k; trained with the old parametrization."
+        in lines
+    )
+    assert (
+        "- close_door / pfm_cfm / seed 1: no final result; its checkpoint was gone with results missing."
+        in lines
+    )
 
 
 def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
@@ -430,7 +449,9 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     parse = benchmark.build_parser().parse_args
     assert settings["eval_batch_size"] == 1  # the Panda's budgets: one episode at a time
     assert runner.resolve_settings(parse(["--suite", "metaworld"]))["eval_batch_size"] == 10
-    assert runner.resolve_settings(parse(["--budget", "ci", "--eval-batch-size", "4"]))["eval_batch_size"] == 4
+    assert (
+        runner.resolve_settings(parse(["--budget", "ci", "--eval-batch-size", "4"]))["eval_batch_size"] == 4
+    )
     with pytest.raises(ValueError, match="--eval-batch-size must be >= 1"):
         runner.resolve_settings(
             benchmark.build_parser().parse_args(["--budget", "ci", "--eval-batch-size", "0"])
