@@ -50,7 +50,8 @@ def load(path: Path) -> dict:
 
 
 def merge(base: dict, other: dict) -> dict:
-    """``base`` with the sub-runs and demos of ``other`` that ``base`` lacks (``base`` wins)."""
+    """``base`` with the sub-runs and demos of ``other`` that ``base`` lacks (``base`` wins), and
+    the replaced runs of both."""
     out = dict(base)
     runs = {t: {m: dict(seeds) for m, seeds in methods.items()} for t, methods in base["runs"].items()}
     for task, methods in other.get("runs", {}).items():
@@ -59,6 +60,8 @@ def merge(base: dict, other: dict) -> dict:
                 runs.setdefault(task, {}).setdefault(method, {}).setdefault(seed, entry)
     out["runs"] = runs
     out["demos"] = other.get("demos", {}) | base.get("demos", {})
+    if base.get("replaced") or other.get("replaced"):
+        out["replaced"] = _union(base.get("replaced", []), other.get("replaced", []))
     return out
 
 

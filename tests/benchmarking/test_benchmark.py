@@ -237,6 +237,10 @@ def test_processes_writing_one_record_keep_each_others_runs(tmp_path):
     )
     assert results_file.cli_minutes(saved) == 5.0 / 60  # results without a command: no CLI
     assert results_file.commands(saved) == ["pfm-record --task close_door"]
+    # A copy of the record (--results-json) merged into a run directory's keeps its replaced runs.
+    old = {"task": "close_door", "method": "pfm_cfm", "seed": "2", "entry": {}}
+    merged = results_file.merge({"runs": {}}, saved | {"replaced": [old]})
+    assert merged["replaced"] == [old] and merged["runs"] == saved["runs"]
     path.write_text("[1, 2]")
     with pytest.raises(SystemExit, match="not a pfm-benchmark record"):
         results_file.load(path)
