@@ -287,7 +287,7 @@ def eval_command(
 
     length = settings["episode_length"]
     n_episodes = episodes or settings["eval_episodes"]
-    batch = max(1, min(settings.get("eval_batch_size", SETTING_DEFAULTS["eval_batch_size"]), n_episodes))
+    batch = min(settings["eval_batch_size"], n_episodes)
     return [
         console_script("lerobot-eval"),
         f"--policy.path={checkpoint}",

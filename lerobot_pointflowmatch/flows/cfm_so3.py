@@ -102,7 +102,7 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
         self.rotation_path = SO3GeodesicPath(self.config.noise_scale)
         self.predicts_velocity = self.config.prediction_type == "velocity"
         # The output's rotation blocks: angular velocities, or the clean rot6d (the action layout).
-        self._output_rotation = ROTVEC if self.predicts_velocity else ROT6D
+        output_rotation = ROTVEC if self.predicts_velocity else ROT6D
         if self.predicts_velocity:
             self.output_layout = ActionLayout.from_blocks(
                 [
@@ -114,8 +114,8 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
             )
         self._rot6d_dims = layout.dims_of(ROT6D)
         self._euclidean_index = _index_except(layout, ROT6D)
-        self._output_rotation_dims = self.output_layout.dims_of(self._output_rotation)
-        self._output_euclidean_index = _index_except(self.output_layout, self._output_rotation)
+        self._output_rotation_dims = self.output_layout.dims_of(output_rotation)
+        self._output_euclidean_index = _index_except(self.output_layout, output_rotation)
 
     # ------------------------------------------------------------------ helpers
     def euclidean_part(self, x: Tensor) -> Tensor:
@@ -187,10 +187,9 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
         out = net(self._net_input(e_t, r_t), t * self.config.time_scale, cond)
         e_target = regression_target(self.config.prediction_type, e1, e_velocity)
         if self.predicts_velocity:
-            r_target = list(w.unbind(-2))
-        else:
-            r_target = [matrix_to_rot6d(r1[..., i, :, :]) for i in range(r1.shape[-3])]
-        target = self._assemble(self.output_layout, e_target, r_target, self._output_rotation)
+            target = self._assemble(self.output_layout, e_target, list(w.unbind(-2)), ROTVEC)
+        else:  # the clean chunk, in the action layout
+            target = self._net_input(e_target, r1)
         return (out - target) ** 2
 
     def draw(self, net: VelocityNet, cond: Tensor, request: Draw) -> Tensor:

@@ -265,12 +265,24 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
             state.update(
                 {f"ema_model.{k[len('model.') :]}": v for k, v in state.items() if k.startswith("model.")}
             )
+        # One check of keys and shapes before loading (torch would raise on a shape on its own).
         expected = model.state_dict()
+        missing = [k for k in expected if k not in state]
+        unexpected = [k for k in state if k not in expected]
         resized = [k for k, v in state.items() if k in expected and v.shape != expected[k].shape]
-        if resized:
-            hint = ""
+        if missing or unexpected or resized:
+            problems = [
+                *([f"missing {missing[:8]}{'...' if len(missing) > 8 else ''}"] if missing else []),
+                *(
+                    [f"unexpected {unexpected[:8]}{'...' if len(unexpected) > 8 else ''}"]
+                    if unexpected
+                    else []
+                ),
+                *(f"{k} is {tuple(state[k].shape)}, not {tuple(expected[k].shape)}" for k in resized[:4]),
+            ]
+            hint = " Were the architecture fields of config.json changed?"
             objective = model.config.objective
-            if objective.type == "cfm_so3" and objective.prediction_type == "sample":
+            if resized and objective.type == "cfm_so3" and objective.prediction_type == "sample":
                 hint = (
                     " cfm_so3 with prediction_type='sample' predicts the clean rotation (rot6d) since "
                     "2026-12-17; a checkpoint of the older code, whose network output an angular "
@@ -278,19 +290,9 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
                 )
             raise RuntimeError(
                 f"Checkpoint {model_file} does not match this PointFlowMatch config: "
-                + ", ".join(
-                    f"{k} is {tuple(state[k].shape)}, not {tuple(expected[k].shape)}" for k in resized[:4]
-                )
-                + f".{hint}"
+                f"{', '.join(problems)}.{hint}"
             )
-        missing, unexpected = model.load_state_dict(state, strict=False)
-        if missing or unexpected:
-            raise RuntimeError(
-                f"Checkpoint {model_file} does not match this PointFlowMatch config: "
-                f"missing {missing[:8]}{'...' if len(missing) > 8 else ''}, "
-                f"unexpected {unexpected[:8]}{'...' if len(unexpected) > 8 else ''}. "
-                "Were the architecture fields of config.json changed?"
-            )
+        model.load_state_dict(state)
         model.to(map_location)
         return model
 
