@@ -20,8 +20,9 @@ side. It is applied only when asked (``PFM_FAST_DATASET=1`` in the environment w
 is imported, or :func:`enable_column_queries`), because it changes a method of LeRobot's own
 class for every policy in the process: the one :func:`lerobot_pointflowmatch.compat.slow_chunk_query`
 names (0.4.4's ``LeRobotDataset._query_hf_dataset``, 0.6's ``DatasetReader._query_hf_dataset``,
-0.7's ``DatasetReader._column_view``). The frame a sample is drawn at (LeRobot's own full-row
-read) is left as LeRobot reads it.
+0.7's ``DatasetReader._column_view``). The patch travels with a pickled dataset, so the
+DataLoader workers LeRobot 0.6+ spawns use it too. The frame a sample is drawn at (LeRobot's
+own full-row read) is left as LeRobot reads it.
 """
 
 from __future__ import annotations
@@ -92,9 +93,27 @@ def _column_view_as_tensors(self, key: str):
     return _patched[2](self, key)
 
 
+def _reduce_with_column_queries(self, protocol: int):
+    """Pickle the patched class's instance as Python would, wrapped so that unpickling it
+    applies the patch first.
+
+    Why: LeRobot 0.6+ starts DataLoader workers with ``spawn``, a fresh interpreter that
+    unpickles the dataset but never imports the plugin, so a patch made in the training
+    process alone would leave every worker on LeRobot's slow path.
+    """
+    reconstruct, args, *rest = object.__reduce_ex__(self, protocol)
+    return (_rebuild_with_column_queries, (reconstruct, args), *rest)
+
+
+def _rebuild_with_column_queries(reconstruct, args):
+    enable_column_queries()
+    return reconstruct(*args)
+
+
 def enable_column_queries() -> bool:
-    """Route LeRobotDataset's multi-frame queries through per-column tensor views; True when
-    applied (calling it twice is harmless)."""
+    """Route LeRobotDataset's multi-frame queries through per-column tensor views, in this
+    process and in every process that unpickles one of its datasets; True when applied (calling
+    it twice is harmless)."""
     global _patched, _meta_attribute
     if _patched is not None:
         return True
@@ -102,16 +121,18 @@ def enable_column_queries() -> bool:
     replacement = _query_by_column if method == "_query_hf_dataset" else _column_view_as_tensors
     _patched = (owner, method, getattr(owner, method))
     setattr(owner, method, replacement)
+    owner.__reduce_ex__ = _reduce_with_column_queries
     logging.info("%s: %s.%s reads numeric columns as tensors", ENV_VAR, owner.__name__, method)
     return True
 
 
 def disable_column_queries() -> None:
-    """Put LeRobot's own method back."""
+    """Put LeRobot's own method (and pickling) back."""
     global _patched
     if _patched is not None:
         owner, method, original = _patched
         setattr(owner, method, original)
+        del owner.__reduce_ex__
         _patched = None
 
 

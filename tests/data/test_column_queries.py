@@ -95,3 +95,41 @@ def test_switching_it_on_and_off(monkeypatch, restore_lerobot):
     )
     column_queries.disable_column_queries()
     assert getattr(owner, method) is original and not column_queries.column_queries_enabled()
+
+
+# A spawned DataLoader worker (LeRobot 0.6+'s default start method): a fresh interpreter that
+# unpickles the dataset and never imports the plugin unless the pickle makes it.
+SPAWNED_WORKER = """
+import pickle, sys
+import torch
+dataset = pickle.loads(sys.stdin.buffer.read())
+from lerobot_pointflowmatch.data import column_queries
+torch.save({"enabled": column_queries.column_queries_enabled(), "sample": dataset[5]}, sys.argv[1])
+"""
+
+
+def test_a_spawned_worker_gets_the_column_queries(recorded, restore_lerobot, tmp_path):
+    import os
+    import pickle
+    import subprocess
+    import sys
+
+    expected = load(recorded)[5]  # LeRobot's own read
+    column_queries.enable_column_queries()
+    blob = pickle.dumps(load(recorded))
+    env = {k: v for k, v in os.environ.items() if k != column_queries.ENV_VAR}  # only the pickle enables it
+    out = tmp_path / "worker.pt"
+    subprocess.run([sys.executable, "-c", SPAWNED_WORKER, str(out)], input=blob, env=env, check=True)
+    got = torch.load(out, weights_only=False)
+    assert got["enabled"], "the unpickled dataset reads through LeRobot's own query"
+    assert got["sample"].keys() == expected.keys()
+    for key, value in expected.items():
+        if isinstance(value, torch.Tensor):
+            assert got["sample"][key].dtype == value.dtype and torch.equal(got["sample"][key], value), key
+        else:
+            assert got["sample"][key] == value, key
+
+    column_queries.disable_column_queries()  # and LeRobot's own pickling is back
+    owner, _, _ = compat.slow_chunk_query()
+    assert "__reduce_ex__" not in vars(owner)
+    assert pickle.loads(pickle.dumps(load(recorded)))[5]["action"].equal(expected["action"])
