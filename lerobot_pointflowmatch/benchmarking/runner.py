@@ -18,6 +18,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
@@ -450,6 +451,24 @@ def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, 
 
 
 # ----------------------------------------------------------------------------- runs
+def trained_step(train_dir: Path) -> int | None:
+    """The step of the loadable checkpoint ``checkpoints/last`` of ``train_dir`` (a
+    ``lerobot-train --output_dir``), None without one."""
+    last = train_dir / "checkpoints" / "last"
+    state = last / "training_state" / "training_step.json"
+    if not (last / "pretrained_model" / "train_config.json").exists() or not state.exists():
+        return None
+    return int(json.loads(state.read_text())["step"])
+
+
+def trained_to(train_dir: Path, steps: int) -> bool:
+    """Whether ``train_dir`` holds a training that reached ``steps``. A loadable ``last`` is not
+    enough: LeRobot saves one every ``save_freq`` steps, so a training stopped half-way leaves
+    ``last`` at an earlier step."""
+    step = trained_step(train_dir)
+    return step is not None and step >= steps
+
+
 def move_aside(path: Path) -> None:
     """An unfinished sub-run: keep it, under another name, for inspection."""
     target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
@@ -554,10 +573,12 @@ class Benchmark:
                 return False
         return True
 
-    def cli(self, command: list[str], log: Path, show, done: Path) -> tuple[float, str, str] | None:
-        """Run unless ``done`` exists (then re-use it): its (seconds, command, commit), ``None``
-        when it failed or was not run (``report_only``)."""
-        if done.exists():
+    def cli(
+        self, command: list[str], log: Path, show, done: Callable[[], bool]
+    ) -> tuple[float, str, str] | None:
+        """Run unless ``done()`` (then re-use what is there): its (seconds, command, commit),
+        ``None`` when it failed or was not run (``report_only``)."""
+        if done():
             seconds = log.parent / f"{log.stem}.seconds"
             return (
                 float(seconds.read_text()) if seconds.exists() else math.nan,
@@ -603,7 +624,7 @@ class Benchmark:
                 step(f"{task}: re-using the demos at {data_dir}")
             data_dir.parent.mkdir(parents=True, exist_ok=True)
             log = data_dir.parent / "record.log"
-            made = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done)
+            made = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done.exists)
             if made is None:
                 return None
             seconds, command, commit = made
@@ -665,18 +686,21 @@ class Benchmark:
         trained = self.trainings_dir / task / method.name / f"seed{seed}"
         train_dir = trained / "train"
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
-        done = checkpoint / "train_config.json"
+        steps = settings["steps"]
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
-        if train_dir.exists() and not done.exists() and not self.report_only and not elsewhere:
+        stopped_at = trained_step(train_dir)
+        if train_dir.exists() and not trained_to(train_dir, steps) and not self.report_only and not elsewhere:
             move_aside(train_dir)
-        if not done.exists() and entry and not self.report_only and not elsewhere:
-            # Results of a checkpoint that is gone: the new training's stand alone; these are kept.
-            self.results.setdefault("replaced", []).append(
-                {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
-            )
+        if not trained_to(train_dir, steps) and entry and not self.report_only and not elsewhere:
+            # Results of a checkpoint that is gone or cut short: the new training's stand alone;
+            # these are kept.
+            old = {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
+            if stopped_at is not None:
+                old["why"] = f"they came from a training stopped at step {stopped_at} of {steps}"
+            self.results.setdefault("replaced", []).append(old)
             entry.clear()
-            step(f"{where}: the recorded results of a checkpoint no longer here are kept under 'replaced'")
-        if done.exists():
+            step(f"{where}: the recorded results of a checkpoint gone or cut short are kept under 'replaced'")
+        if trained_to(train_dir, steps):
             doing = "re-using the checkpoint"
         elif elsewhere:
             self.missing.append(str(train_dir))
@@ -690,7 +714,7 @@ class Benchmark:
         )
         recording = self.recordings[task]
         command = train_command(settings, method, task, seed, data_dir, train_dir)
-        made = self.cli(command, trained / "train.log", train_progress, done)
+        made = self.cli(command, trained / "train.log", train_progress, lambda: trained_to(train_dir, steps))
         if made is None:
             return
         entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
@@ -744,7 +768,7 @@ class Benchmark:
         step(f"{where}: {doing} ({label}, {n_episodes} episodes; log {sub / (name + '.log')})")
         videos = PERIODIC_EVAL_VIDEOS if name.startswith("periodic") else LEROBOT_EVAL_VIDEOS
         command = eval_command(settings, method, recording, checkpoint, eval_dir, k, episodes, videos)
-        made = self.cli(command, sub / f"{name}.log", eval_progress, info_path)
+        made = self.cli(command, sub / f"{name}.log", eval_progress, info_path.exists)
         if made is None:
             return None
         seconds, shown_command, _ = made

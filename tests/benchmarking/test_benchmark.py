@@ -372,6 +372,29 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     assert "## Replaced runs" in results_md.read_text()  # the report says which runs were trained again
 
 
+def test_a_training_cut_short_is_trained_again_not_evaluated(tmp_path):
+    """LeRobot saves a loadable checkpoint every save_freq steps and points ``last`` at it, so a
+    training stopped at step 300 of 1000 looks finished unless its step is read."""
+    train = tmp_path / "train"
+
+    def save_checkpoint(step: int) -> None:  # the files of a LeRobot checkpoint that matter here
+        saved = train / "checkpoints" / f"{step:06d}"
+        (saved / "pretrained_model").mkdir(parents=True)
+        (saved / "pretrained_model" / "train_config.json").write_text("{}")
+        (saved / "training_state").mkdir()
+        (saved / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
+        last = train / "checkpoints" / "last"
+        last.unlink(missing_ok=True)
+        last.symlink_to(saved.name)
+
+    assert not runner.trained_to(train, 1000) and runner.trained_step(train) is None  # nothing yet
+    save_checkpoint(100)
+    save_checkpoint(300)
+    assert not runner.trained_to(train, 1000) and runner.trained_step(train) == 300
+    save_checkpoint(1000)
+    assert runner.trained_to(train, 1000)
+
+
 def test_the_report_lists_replaced_runs_with_their_old_result_and_why():
     replaced = [
         {"task": "open_drawer", "method": "pfm_cfm_so3", "seed": "0", "entry": {"main": {"success": 6.0}},
