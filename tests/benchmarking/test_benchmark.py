@@ -596,6 +596,10 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     assert set(study["tasks"]) < set(main_run["tasks"]) and len(study["tasks"]) >= 4
     assert {"pfm_ddim", "pfm_cfm_velocity", "pfm_ddim_sample", "diffusion_images"} <= set(study["methods"])
     assert study["ks"] == [1, 2, 4, 8, 16]
+    # The longer training on the short-fall tasks differs from the main run in its steps alone.
+    longer = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "x3"]))
+    assert [k for k in runner.FINGERPRINT if longer[k] != main_run[k]] == ["steps"]
+    assert longer["steps"] == 3 * main_run["steps"] and set(longer["tasks"]) < set(main_run["tasks"])
     for argv, message in (
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
