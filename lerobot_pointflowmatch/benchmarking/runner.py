@@ -469,6 +469,24 @@ def trained_to(train_dir: Path, steps: int) -> bool:
     return step is not None and step >= steps
 
 
+# What a sub-run directory holds of one training: its logs and its checkpoints' evaluations.
+TRAINING_OUTPUTS = ("train", "eval", "periodic_")
+
+
+def set_aside_earlier_training(sub: Path) -> None:
+    """Before ``sub``'s training is made (again): an earlier one's checkpoints, logs and
+    evaluations go into one folder beside them, kept, and no evaluation of the earlier checkpoint
+    is taken for the new one's."""
+    earlier = sorted(p for p in sub.iterdir() if p.name.startswith(TRAINING_OUTPUTS)) if sub.exists() else []
+    if not earlier:
+        return
+    target = sub / f"earlier-{datetime.now():%Y%m%d-%H%M%S}"
+    target.mkdir()
+    for path in earlier:
+        path.rename(target / path.name)
+    step(f"    moved the earlier training's logs and evaluations aside to {target}")
+
+
 def move_aside(path: Path) -> None:
     """An unfinished sub-run: keep it, under another name, for inspection."""
     target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
@@ -688,18 +706,18 @@ class Benchmark:
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         steps = settings["steps"]
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
-        stopped_at = trained_step(train_dir)
-        if train_dir.exists() and not trained_to(train_dir, steps) and not self.report_only and not elsewhere:
-            move_aside(train_dir)
-        if not trained_to(train_dir, steps) and entry and not self.report_only and not elsewhere:
-            # Results of a checkpoint that is gone or cut short: the new training's stand alone;
-            # these are kept.
-            old = {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
-            if stopped_at is not None:
-                old["why"] = f"they came from a training stopped at step {stopped_at} of {steps}"
-            self.results.setdefault("replaced", []).append(old)
-            entry.clear()
-            step(f"{where}: the recorded results of a checkpoint gone or cut short are kept under 'replaced'")
+        if not trained_to(train_dir, steps) and not self.report_only and not elsewhere:
+            if entry:
+                # Results of a checkpoint that is gone or cut short: the new training's stand
+                # alone; these are kept.
+                old = {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
+                stopped_at = trained_step(train_dir)
+                if stopped_at is not None:
+                    old["why"] = f"they came from a training stopped at step {stopped_at} of {steps}"
+                self.results.setdefault("replaced", []).append(old)
+                entry.clear()
+                step(f"{where}: the results of a checkpoint gone or cut short are kept under 'replaced'")
+            set_aside_earlier_training(trained)
         if trained_to(train_dir, steps):
             doing = "re-using the checkpoint"
         elif elsewhere:

@@ -375,7 +375,7 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
 def test_a_training_cut_short_is_trained_again_not_evaluated(tmp_path):
     """LeRobot saves a loadable checkpoint every save_freq steps and points ``last`` at it, so a
     training stopped at step 300 of 1000 looks finished unless its step is read."""
-    train = tmp_path / "train"
+    train = tmp_path / "train"  # tmp_path: the sub-run directory
 
     def save_checkpoint(step: int) -> None:  # the files of a LeRobot checkpoint that matter here
         saved = train / "checkpoints" / f"{step:06d}"
@@ -391,6 +391,20 @@ def test_a_training_cut_short_is_trained_again_not_evaluated(tmp_path):
     save_checkpoint(100)
     save_checkpoint(300)
     assert not runner.trained_to(train, 1000) and runner.trained_step(train) == 300
+    # Before it is trained again, its checkpoints, logs and evaluations go aside together: an
+    # evaluation of the step-300 checkpoint must not be re-used as the new checkpoint's.
+    for name in ("eval", "periodic_000100"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "eval_info.json").write_text("{}")
+    for name in ("train.log", "eval.log", "eval.seconds", "notes.txt"):
+        (tmp_path / name).write_text("x")
+    runner.set_aside_earlier_training(tmp_path)
+    (earlier,) = tmp_path.glob("earlier-*")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([earlier.name, "notes.txt"])
+    assert (earlier / "train" / "checkpoints" / "last" / "training_state" / "training_step.json").exists()
+    assert (earlier / "eval" / "eval_info.json").exists() and (earlier / "periodic_000100").is_dir()
+    assert not runner.trained_to(train, 1000)
+
     save_checkpoint(1000)
     assert runner.trained_to(train, 1000)
 
