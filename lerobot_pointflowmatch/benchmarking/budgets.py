@@ -315,15 +315,16 @@ BUDGETS["metaworld_methods"] = replace(
     methods=None,
 )
 # Whether the tasks where the metaworld budget falls short of DP3 (seed 0: handle-pull-side
-# 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, periodic success still rising
-# at the last step) lack training: the same, 3x longer, periodic evaluations spread over it.
+# 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, sweep 82 against 96, periodic
+# success still rising at the last step) lack training: the same, 3x longer, periodic evaluations
+# spread over it.
 BUDGETS["metaworld_x3"] = replace(
     BUDGETS["metaworld"],
     description="the metaworld budget trained 3x longer (3000 steps at batch 32, about 110 epochs of "
     "10 demos; the cosine schedule stretched with it) on the tasks where 1000 steps fall short of "
-    "DP3, 10 periodic evaluations of 10 episodes over the 3000 steps (estimated with another job on "
-    "the second core: 40 min of training and 25 min of evaluations per task and seed)",
-    tasks=("handle-pull-side-v3", "hammer-v3", "coffee-pull-v3"),
+    "DP3, 10 periodic evaluations of 10 episodes over the 3000 steps (measured with another job on "
+    "the second core: 25 min of training and 15 min of evaluations per task and seed)",
+    tasks=("handle-pull-side-v3", "hammer-v3", "coffee-pull-v3", "sweep-v3"),
     steps=3000,
     methods=("pfm_cfm", "random_actions"),
 )
