@@ -716,6 +716,7 @@ class Benchmark:
                     old["why"] = f"they came from a training stopped at step {stopped_at} of {steps}"
                 self.results.setdefault("replaced", []).append(old)
                 entry.clear()
+                self.save()  # now: a run stopped during the new training must not replace them again
                 step(f"{where}: the results of a checkpoint gone or cut short are kept under 'replaced'")
             set_aside_earlier_training(trained)
         if trained_to(train_dir, steps):
