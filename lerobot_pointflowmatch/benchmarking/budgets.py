@@ -314,17 +314,18 @@ BUDGETS["metaworld_methods"] = replace(
     ks=(1, 2, 4, 8, 16),
     methods=None,
 )
-# Whether the tasks where the metaworld budget falls short of DP3 (seed 0: handle-pull-side
-# 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, sweep 82 against 96, periodic
-# success still rising at the last step) lack training: the same, 3x longer, periodic evaluations
-# spread over it.
+# Whether the tasks where the metaworld budget falls short of DP3 lack training (seed 0 at 1000
+# steps: handle-pull-side 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, sweep
+# 82 against 96, assembly 64 against 99; the periodic success still rising at the last step): the
+# same, 3x longer, periodic evaluations spread over it; every task, so that it can stand as the
+# table too (run the short-fall tasks first with --tasks).
 BUDGETS["metaworld_x3"] = replace(
     BUDGETS["metaworld"],
     description="the metaworld budget trained 3x longer (3000 steps at batch 32, about 110 epochs of "
-    "10 demos; the cosine schedule stretched with it) on the tasks where 1000 steps fall short of "
-    "DP3, 10 periodic evaluations of 10 episodes over the 3000 steps (measured with another job on "
-    "the second core: 25 min of training and 15 min of evaluations per task and seed)",
-    tasks=("handle-pull-side-v3", "hammer-v3", "coffee-pull-v3", "sweep-v3"),
+    "10 demos; the cosine schedule stretched with it), 10 periodic evaluations of 10 episodes over "
+    "the 3000 steps (measured with another job on the second core: 16 to 25 min of training and "
+    "about 15 min of evaluations per task and seed, so about 10 h for 12 tasks x 3 seeds as two "
+    "processes)",
     steps=3000,
     methods=("pfm_cfm", "random_actions"),
 )

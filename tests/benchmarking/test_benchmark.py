@@ -613,7 +613,7 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     # The longer training on the short-fall tasks differs from the main run in its steps alone.
     longer = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "x3"]))
     assert [k for k in runner.FINGERPRINT if longer[k] != main_run[k]] == ["steps"]
-    assert longer["steps"] == 3 * main_run["steps"] and set(longer["tasks"]) < set(main_run["tasks"])
+    assert longer["steps"] == 3 * main_run["steps"] and longer["tasks"] == main_run["tasks"]
     for argv, message in (
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
