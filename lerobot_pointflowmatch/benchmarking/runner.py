@@ -706,7 +706,8 @@ class Benchmark:
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         steps = settings["steps"]
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
-        if not trained_to(train_dir, steps) and not self.report_only and not elsewhere:
+        finished = trained_to(train_dir, steps)
+        if not finished and not self.report_only and not elsewhere:
             if entry:
                 # Results of a checkpoint that is gone or cut short: the new training's stand
                 # alone; these are kept.
@@ -719,7 +720,7 @@ class Benchmark:
                 self.save()  # now: a run stopped during the new training must not replace them again
                 step(f"{where}: the results of a checkpoint gone or cut short are kept under 'replaced'")
             set_aside_earlier_training(trained)
-        if trained_to(train_dir, steps):
+        if finished:
             doing = "re-using the checkpoint"
         elif elsewhere:
             self.missing.append(str(train_dir))

@@ -41,6 +41,17 @@ def load(root, episodes=None):
     )
 
 
+def assert_same_sample(got: dict, expected: dict, index: int) -> None:
+    """Same keys, and per key the same value (tensors: dtype, shape and every element)."""
+    assert got.keys() == expected.keys()
+    for key, value in expected.items():
+        if isinstance(value, torch.Tensor):
+            assert got[key].dtype == value.dtype, (index, key, got[key].dtype, value.dtype)
+            assert got[key].shape == value.shape and torch.equal(got[key], value), (index, key)
+        else:
+            assert got[key] == value, (index, key)
+
+
 @pytest.mark.parametrize("episodes", [None, [1]])  # [1]: absolute frame indices differ from rows
 def test_column_queries_give_the_same_samples(recorded, restore_lerobot, episodes):
     dataset = load(recorded, episodes)
@@ -51,14 +62,7 @@ def test_column_queries_give_the_same_samples(recorded, restore_lerobot, episode
     fresh = load(recorded, episodes)
     for dataset_now in (dataset, fresh):  # a dataset made before enabling, and one after
         for i, expected in zip(picks, before, strict=True):
-            got = dataset_now[i]
-            assert got.keys() == expected.keys()
-            for key, value in expected.items():
-                if isinstance(value, torch.Tensor):
-                    assert got[key].dtype == value.dtype, (i, key, got[key].dtype, value.dtype)
-                    assert got[key].shape == value.shape and torch.equal(got[key], value), (i, key)
-                else:
-                    assert got[key] == value, (i, key)
+            assert_same_sample(dataset_now[i], expected, i)
     assert before[-1]["action_is_pad"].any()  # the end of an episode was covered
     assert before[-1]["observation.images.front"].shape == (2, 3, 32, 32)
 
@@ -122,12 +126,7 @@ def test_a_spawned_worker_gets_the_column_queries(recorded, restore_lerobot, tmp
     subprocess.run([sys.executable, "-c", SPAWNED_WORKER, str(out)], input=blob, env=env, check=True)
     got = torch.load(out, weights_only=False)
     assert got["enabled"], "the unpickled dataset reads through LeRobot's own query"
-    assert got["sample"].keys() == expected.keys()
-    for key, value in expected.items():
-        if isinstance(value, torch.Tensor):
-            assert got["sample"][key].dtype == value.dtype and torch.equal(got["sample"][key], value), key
-        else:
-            assert got["sample"][key] == value, key
+    assert_same_sample(got["sample"], expected, 5)
 
     column_queries.disable_column_queries()  # and LeRobot's own pickling is back
     owner, _, _ = compat.slow_chunk_query()
