@@ -68,7 +68,13 @@ def velocity_from_output(prediction_type: str, out: Tensor, z_t: Tensor, t: Tens
     clean-sample prediction. ``out``, ``z_t``: (B, H, D); ``t``: (B,)."""
     if prediction_type == "velocity":
         return out
-    return (out - z_t) / (1 - t).clamp(min=1e-3)[:, None, None]
+    return (out - z_t) / time_left(t)[:, None, None]
+
+
+def time_left(t: Tensor) -> Tensor:
+    """(B,) ``1 - t``, kept at 1e-3 or more: a clean-sample prediction turns into a velocity by
+    dividing by it, which must not blow up for t drawn close to 1."""
+    return (1 - t).clamp(min=1e-3)
 
 
 def times_like(cond: Tensor, t: float) -> Tensor:

@@ -41,6 +41,7 @@ from lerobot_pointflowmatch.flows.cfm import (
     CFMConfig,
     EuclideanCFM,
     regression_target,
+    time_left,
     times_like,
     velocity_from_output,
 )
@@ -163,7 +164,7 @@ class SO3CFM(EuclideanCFM, config=SO3CFMConfig):
         if self.predicts_velocity:
             omega = rotation_out
         else:  # the clean rotations' rot6d: the geodesic's velocity towards them
-            remaining = (1 - t).clamp(min=1e-3)[:, None, None, None]  # (B, 1, 1, 1)
+            remaining = time_left(t)[:, None, None, None]  # (B, 1, 1, 1)
             omega = so3.relative_rotvec(rotation, rot6d_to_matrix(rotation_out)) / remaining
         return velocity_from_output(self.config.prediction_type, v, euclidean, t), omega
 
