@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, PARAMETRIZATIONS
+from lerobot_pointflowmatch.envs.metaworld.defaults import EPISODE_STEPS
 
 # The paper (Chisari et al., CoRL 2024): RLBench, 8 tasks, 100 episodes x 3 seeds, k = 50.
 # A different benchmark (other tasks, simulator, demos and budget): for reference only.
@@ -302,6 +303,13 @@ def success_table(results: dict, tasks: list[str], methods: list[str], metaworld
     return lines
 
 
+def episode_limit(episode_length: int | None, metaworld: bool) -> str:
+    """How long an evaluation episode may last, in the suite's units."""
+    if metaworld:  # env steps of 4-D actions; an episode ends at its first success (DP3's rule)
+        return f"at most {episode_length or EPISODE_STEPS} steps, success at the first successful one"
+    return f"time limit {episode_length or 'the task default'} ticks"
+
+
 def render_markdown(
     results: dict, png_names: tuple[str, str] = ("results_success.png", "results_k.png")
 ) -> str:
@@ -358,7 +366,7 @@ def render_markdown(
         f"| training | {s['steps']} steps, batch {s['batch_size']}, per training seed "
         f"{', '.join(map(str, s['seeds']))} (`lerobot-train --seed`) |",
         f"| evaluation | {s['eval_episodes']} episodes per run (`lerobot-eval`, seeds {s['eval_seed']} + i), "
-        f"time limit {s['episode_length'] or 'the task default'} ticks |",
+        f"{episode_limit(s['episode_length'], metaworld)} |",
         f"| k sweep | {', '.join(map(str, ks)) + ' (CFM and DDIM)' if ks else 'none'} |",
         *(
             [
@@ -408,8 +416,8 @@ def render_markdown(
             f"## Every method on the same {len(compared)} tasks",
             "",
             "Some methods ran on only some of the tasks (their mean above is left out); here every "
-            f"method on the {len(compared)} tasks all of them ran, with means over those. The k sweep "
-            "and the paper's claims below are over these tasks too.",
+            f"method on the {len(compared)} tasks all of them ran, with means over those."
+            + (" The k sweep and the paper's claims below are over these tasks too." if ks else ""),
             "",
             *success_table(results, compared, methods, metaworld),
             "",
@@ -586,22 +594,37 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
     compared = compared_tasks(results, tasks, methods) or tasks  # the k sweep's, as in the report
+    metaworld = s.get("suite", "panda") == "metaworld"
     groups = [*tasks, "mean"]
     fig, ax = plt.subplots(figsize=(max(6.0, 1.8 + 1.6 * len(groups)), 4.4))
     width = 0.8 / max(1, len(methods))
     for i, m in enumerate(methods):
         stats = [success_stats(results, t, m) for t in tasks] + [across_tasks(results, m, tasks, main_value)]
-        means = [st[0] if st else 0.0 for st in stats]
-        stds = [st[1] if st else 0.0 for st in stats]
         xs = [g + (i - (len(methods) - 1) / 2) * width for g in range(len(groups))]
-        ax.bar(xs, means, width, yerr=stds, capsize=3, label=METHODS[m].label)
-        if m in PAPER_MEAN:
+        ran = [(x, st) for x, st in zip(xs, stats, strict=True) if st]  # no bar where it has not run
+        ax.bar(
+            [x for x, _ in ran], [st[0] for _, st in ran], width,
+            yerr=[st[1] for _, st in ran], capsize=3, label=METHODS[m].label,
+        )  # fmt: skip
+        if m in PAPER_MEAN and not metaworld:
             paper_label = "paper (RLBench mean, another benchmark)" if i == 0 else None
             ax.plot(xs[-1], PAPER_MEAN[m], "k_", markersize=12, markeredgewidth=2, label=paper_label)
+    if metaworld:  # the published numbers to hold our DP3 statistic against
+        from lerobot_pointflowmatch.envs.metaworld.tasks import PUBLISHED
+
+        published = [PUBLISHED[t][1][0] if t in PUBLISHED else None for t in tasks]
+        if all(v is not None for v in published):
+            published.append(statistics.fmean(published))
+        marks = [(g, v) for g, v in enumerate(published) if v is not None]
+        ax.plot(
+            [g for g, _ in marks], [v for _, v in marks], "k_", markersize=40, markeredgewidth=2,
+            label="DP3 (published, DP3's statistic)",
+        )  # fmt: skip
     ax.set_xticks(range(len(groups)), groups)
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
-    ax.set_title(f"success over training seeds (budget {s['budget']})")
+    checkpoint = "final checkpoints, " if metaworld else ""
+    ax.set_title(f"success over training seeds ({checkpoint}budget {s['budget']})")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
     fig.tight_layout()
     fig.savefig(success_png, dpi=120, bbox_inches="tight")
@@ -632,7 +655,8 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
         ax.set_xticks(ticks, [str(k) for k in ticks])
         ax.set_xlabel("inference steps k")
         ax.set_ylabel(label)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     ax_s.set_ylim(0, 105)
     ax_t.set_yscale("log")
     fig.suptitle(f"success and latency against k (budget {s['budget']}; paper: RLBench, other hardware)")
