@@ -11,7 +11,7 @@ table, the machine, the budget and every command go to ``--results``; the plots 
 The runs are in :mod:`lerobot_pointflowmatch.benchmarking` (``runner.py``), the methods and
 budgets in ``budgets.py``, the report in ``report.py``.
 
-    pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, an evening on 2 cores
+    pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, about 17 h on 2 cores
     pfm-benchmark --budget ci                      # a smoke run (minutes)
     pfm-benchmark --suite metaworld                # docs/RESULTS_metaworld.md: DP3's 12 tasks, a night
     pfm-benchmark --suite metaworld --budget ci    # its smoke run
@@ -93,7 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--periodic-episodes", type=int, default=None, help="episodes of each periodic evaluation"
     )
-    parser.add_argument("--episode-length", type=int, default=None, help="evaluation time limit (ticks)")
+    parser.add_argument(
+        "--episode-length",
+        type=int,
+        default=None,
+        help="evaluation time limit (Panda: control ticks; Meta-World: env steps, default 200)",
+    )
     parser.add_argument("--num-workers", type=int, default=None, help="lerobot-train data-loader workers")
     parser.add_argument(
         "--eval-batch-size",

@@ -614,6 +614,10 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     longer = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "x3"]))
     assert [k for k in runner.FINGERPRINT if longer[k] != main_run[k]] == ["steps"]
     assert longer["steps"] == 3 * main_run["steps"] and longer["tasks"] == main_run["tasks"]
+    # The wider network differs in its U-Net widths alone.
+    wide = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "wide"]))
+    assert [k for k in runner.FINGERPRINT if wide[k] != main_run[k]] == ["pfm_flags"]
+    assert set(wide["pfm_flags"]) - set(main_run["pfm_flags"]) == {"--policy.down_dims=[128,256,512]"}
     for argv, message in (
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
