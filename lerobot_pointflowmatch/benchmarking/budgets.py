@@ -331,14 +331,15 @@ BUDGETS["metaworld_x3"] = replace(
 )
 # Whether the short-fall tasks lack capacity rather than training (coffee-pull: periodic success
 # flat at 30 to 60 % from step 300 to 3000 under metaworld_x3, final 54 % against DP3's 87): the
-# metaworld budget's 1000 steps with a 4x wider U-Net, about the training compute of metaworld_x3.
+# metaworld budget's 1000 steps with a 4x wider U-Net, less training compute than metaworld_x3.
 WIDE_UNET_FLAGS = ("--policy.down_dims=[128,256,512]",)
 BUDGETS["metaworld_wide"] = replace(
     BUDGETS["metaworld"],
     description="the metaworld budget (1000 steps at batch 32) with a 4x wider U-Net (down_dims 128, "
-    "256, 512: 34 M parameters against 2.9 M), so about the training compute of metaworld_x3 "
-    "(measured on one core under load: 1.35 s against 0.47 s a training step, 0.22 against 0.11 s "
-    "a policy call); whether the tasks 1000 steps fall short on lack capacity or training",
+    "256, 512: 34 M parameters against 2.9 M), less training compute than metaworld_x3 (measured "
+    "with another job on the second core: 0.87 s against 0.45 s a training step, 12 to 14 min a "
+    "training against x3's 17 to 33; a policy call 114 to 140 ms against 38 to 85), whether the "
+    "tasks 1000 steps fall short on lack capacity or training",
     pfm_flags=(*METAWORLD_POLICY_FLAGS, *WIDE_UNET_FLAGS),
     methods=("pfm_cfm", "random_actions"),
 )
