@@ -89,11 +89,22 @@ def best5_stats(results: dict, task: str, method: str) -> tuple[float, float, in
     return mean_std([best5_value(r) for r in seeds.values()])
 
 
+DP3_PUBLISHED, IMAGE_DP_PUBLISHED = 1, 2  # their columns in envs.metaworld.tasks.PUBLISHED
+
+
+def published(tasks: list[str], column: int) -> tuple[list[tuple[float, float] | None], float | None]:
+    """A published row of DP3's appendix table (``column``: DP3_PUBLISHED or IMAGE_DP_PUBLISHED):
+    per task (mean, std) or None where it has none, and the mean over ``tasks`` if all have one."""
+    from lerobot_pointflowmatch.envs.metaworld.tasks import PUBLISHED
+
+    values = [PUBLISHED[t][column] if t in PUBLISHED else None for t in tasks]
+    known = [v[0] for v in values if v]
+    return values, statistics.fmean(known) if known and len(known) == len(tasks) else None
+
+
 def metaworld_rows(results: dict, tasks: list[str], methods: list[str]) -> list[str]:
     """The success table's extra Meta-World rows: DP3's statistic of our PointFlowMatch trainings,
     and DP3's and image Diffusion Policy's published numbers (DP3's appendix table)."""
-    from lerobot_pointflowmatch.envs.metaworld.tasks import PUBLISHED
-
     rows = []
     for m in methods:
         if any(best5_stats(results, t, m) for t in tasks):
@@ -104,14 +115,13 @@ def metaworld_rows(results: dict, tasks: list[str], methods: list[str]) -> list[
                 + " | ".join(row)
                 + " |"
             )
-    for name, index in (
-        ("DP3 (published, DP3's statistic)", 1),
-        ("Diffusion Policy, image (published, DP3's table)", 2),
+    for name, column in (
+        ("DP3 (published, DP3's statistic)", DP3_PUBLISHED),
+        ("Diffusion Policy, image (published, DP3's table)", IMAGE_DP_PUBLISHED),
     ):
-        values = [PUBLISHED[t][index] if t in PUBLISHED else None for t in tasks]
+        values, mean = published(tasks, column)
         row = [f"{v[0]:g} ± {v[1]:g}" if v else "–" for v in values]
-        known = [v[0] for v in values if v]
-        row.append(f"{statistics.fmean(known):.1f}" if len(known) == len(tasks) else "–")
+        row.append(f"{mean:.1f}" if mean is not None else "–")
         rows.append(f"| {name} | " + " | ".join(row) + " |")
     return rows
 
@@ -610,12 +620,10 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
             paper_label = "paper (RLBench mean, another benchmark)" if i == 0 else None
             ax.plot(xs[-1], PAPER_MEAN[m], "k_", markersize=12, markeredgewidth=2, label=paper_label)
     if metaworld:  # the published numbers to hold our DP3 statistic against
-        from lerobot_pointflowmatch.envs.metaworld.tasks import PUBLISHED
-
-        published = [PUBLISHED[t][1][0] if t in PUBLISHED else None for t in tasks]
-        if all(v is not None for v in published):
-            published.append(statistics.fmean(published))
-        marks = [(g, v) for g, v in enumerate(published) if v is not None]
+        values, mean = published(tasks, DP3_PUBLISHED)
+        marks = [(g, v[0]) for g, v in enumerate(values) if v]
+        if mean is not None:
+            marks.append((len(tasks), mean))  # the "mean" group
         ax.plot(
             [g for g, _ in marks], [v for _, v in marks], "k_", markersize=40, markeredgewidth=2,
             label="DP3 (published, DP3's statistic)",
