@@ -287,6 +287,93 @@ def compared_tasks(results: dict, tasks: list[str], methods: list[str]) -> list[
     return [t for t in tasks if all(success_stats(results, t, m) for m in trained)]
 
 
+def target_lines(results: dict, tasks: list[str], methods: list[str]) -> list[str]:
+    """Meta-World: where the first PointFlowMatch method stands against DP3's published success,
+    by DP3's statistic (the like-with-like one): on how many tasks at or above, the mean, and by
+    how much each short task falls short; with the target when ``tasks`` are the 12 of the
+    benchmark (at or above on at least 8 and on the mean)."""
+    from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS
+
+    trained = [m for m in methods if METHODS[m].policy_type == "pointflowmatch"]
+    if not trained:
+        return []
+    method = trained[0]
+    values, dp3_mean = published(tasks, DP3_PUBLISHED)
+    ours = [best5_stats(results, t, method) for t in tasks]
+    pairs = [(t, o[0], v[0]) for t, o, v in zip(tasks, ours, values, strict=True) if o and v]
+    if not pairs:
+        return []
+    at_or_above = sum(o >= p for _, o, p in pairs)
+    mean = across_tasks(results, method, tasks, best5_value)
+    short = ", ".join(f"`{t}` {o - p:+.0f}" for t, o, p in pairs if o < p)
+    target = (
+        "the target: at or above on at least 8 of the 12 tasks and on their mean; "
+        if list(tasks) == list(BENCHMARK_TASKS)
+        else ""
+    )
+    mean_text = (
+        f"its mean {mean[0]:.1f} against DP3's {dp3_mean:.1f}"
+        if mean and dp3_mean is not None
+        else "no mean yet (a training seed must have every task)"
+    )
+    return [
+        f"Against DP3's published success ({target}by DP3's statistic of {METHODS[method].label}): at or "
+        f"above on {at_or_above} of the {len(pairs)} tasks with a result, {mean_text}."
+        + (f" Short by (points): {short}." if short else ""),
+    ]
+
+
+def other_budgets_section(results: dict, tasks: list[str], others: list[dict], metaworld: bool) -> list[str]:
+    """``## Other budgets``: the trained methods of other records of the suite (``--compare-with``)
+    on the same tasks, beside this report's; ``others``: {"path", "record", "differs"} each."""
+    if not others:
+        return []
+    lines = [
+        "## Other budgets",
+        "",
+        "What other budgets did on the same tasks and evaluation episodes (the records listed under the "
+        "table), beside this report's own: mean ± standard deviation over each one's training seeds; a "
+        "mean only where a seed has every task.",
+        "",
+        "| budget | method | " + " | ".join(f"`{t}`" for t in tasks) + " | mean |",
+        "|---|---|" + "---:|" * (len(tasks) + 1),
+    ]
+    for record in (results, *(other["record"] for other in others)):
+        budget = f"`{record['settings']['budget']}`" + (" (this report)" if record is results else "")
+        for m in (m for m in table_methods(record, tasks) if not METHODS[m].rollout):
+            rows = [("final checkpoint" if metaworld else "", success_stats, main_value)]
+            if metaworld:
+                rows.append(("DP3's statistic", best5_stats, best5_value))
+            for kind, per_task, value in rows:
+                cells = [cell(per_task(record, t, m)) for t in tasks]
+                if all(c == "–" for c in cells):
+                    continue
+                cells.append(cell(across_tasks(record, m, tasks, value)))
+                name = short_label(m) + (f", {kind}" if kind else "")
+                lines.append(f"| {budget} | {name} | " + " | ".join(cells) + " |")
+    if metaworld:
+        values, mean = published(tasks, DP3_PUBLISHED)
+        lines.append(
+            "| DP3 (published) | DP3's statistic | "
+            + " | ".join(f"{v[0]:g}" if v else "–" for v in values)
+            + f" | {number(mean, 1)} |"
+        )
+    lines.append("")
+    for other in others:
+        record = other["record"]
+        budget = record["settings"]["budget"]
+        trained = [m for m in table_methods(record, tasks) if not METHODS[m].rollout]
+        seeds = ", ".join(
+            f"{m} {max((success_stats(record, t, m) or (0, 0, 0))[2] for t in tasks)}" for m in trained
+        )
+        description = f": {BUDGETS[budget].description}" if budget in BUDGETS else ""
+        differs = f" Against this report's budget: {other['differs']}." if other.get("differs") else ""
+        lines.append(
+            f"- `{budget}` (record `{other['path']}`; seeds with a result: {seeds}){description}.{differs}"
+        )
+    return lines + [""]
+
+
 def success_table(results: dict, tasks: list[str], methods: list[str], metaworld: bool) -> list[str]:
     """The success table: a row per method over ``tasks`` and their mean (Panda: the paper's mean
     beside it; Meta-World: DP3's statistic and the published rows under it)."""
@@ -321,9 +408,12 @@ def episode_limit(episode_length: int | None, metaworld: bool) -> str:
 
 
 def render_markdown(
-    results: dict, png_names: tuple[str, str] = ("results_success.png", "results_k.png")
+    results: dict,
+    png_names: tuple[str, str] = ("results_success.png", "results_k.png"),
+    other_records: list[dict] = (),
 ) -> str:
-    """The report; ``results`` as :class:`Benchmark` writes it (settings, machine, runs, commands)."""
+    """The report; ``results`` as :class:`Benchmark` writes it (settings, machine, runs, commands);
+    ``other_records``: other records of the suite to set beside it (see :func:`other_budgets_section`)."""
     s, machine = results["settings"], results["machine"]
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
@@ -409,7 +499,7 @@ def render_markdown(
         "",
         "Seeds with a result per method: " + ", ".join(f"{m} {n_seeds[m]}" for m in methods) + ".",
         *(
-            METAWORLD_NOTES
+            [*METAWORLD_NOTES, *target_lines(results, tasks, methods)]
             if metaworld
             else [
                 "The paper's column is the mean over its 8 RLBench tasks (100 episodes x 3 seeds, k = 50, "
@@ -420,6 +510,7 @@ def render_markdown(
         "",
         f"![success per task]({png_names[0]})",
         "",
+        *other_budgets_section(results, tasks, list(other_records), metaworld),
     ]
     if len(compared) < len(tasks):
         lines += [
@@ -673,11 +764,13 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     plt.close(fig)
 
 
-def write_report(results: dict, results_path: Path) -> tuple[Path, Path]:
+def write_report(results: dict, results_path: Path, other_records: list[dict] = ()) -> tuple[Path, Path]:
+    """The report at ``results_path`` and its two plots beside it (``other_records``: see
+    :func:`other_budgets_section`); returns the plots' paths."""
     results_path.parent.mkdir(parents=True, exist_ok=True)
     stem = results_path.stem.lower()
     success_png = results_path.with_name(f"{stem}_success.png")
     k_png = results_path.with_name(f"{stem}_k.png")
     plot(results, success_png, k_png)
-    results_path.write_text(render_markdown(results, (success_png.name, k_png.name)))
+    results_path.write_text(render_markdown(results, (success_png.name, k_png.name), other_records))
     return success_png, k_png

@@ -153,8 +153,17 @@ def budget_changes(manifest: Path | dict, settings: dict, keys: tuple[str, ...])
     changed = [k for k in keys if before[k] != settings[k]]
     if not changed:
         return None
-    there, here = [before[k] for k in changed], [settings[k] for k in changed]
-    return f"{', '.join(changed)}: {there} there, {here} here"
+    return "; ".join(_setting_change(k, before[k], settings[k]) for k in changed)
+
+
+def _setting_change(key: str, there, here) -> str:
+    """One changed setting in words: a flag list by the flags only one side has."""
+    lists = isinstance(there, list) and isinstance(here, list)
+    if lists and all(str(f).startswith("--") for f in [*there, *here]):
+        only = [f"`{f}` there only" for f in there if f not in here]
+        only += [f"`{f}` here only" for f in here if f not in there]
+        return f"{key}: {', '.join(only) or 'the same flags in another order'}"
+    return f"{key}: {there} there, {here} here"
 
 
 def check_trainings_from(settings: dict) -> None:

@@ -141,6 +141,16 @@ def build_parser() -> argparse.ArgumentParser:
         "recording and training, e.g. with more --eval-episodes; nothing in it is written",
     )
     parser.add_argument(
+        "--compare-with",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="JSON",
+        help="records (--results-json files) of other budgets of the suite whose trained methods the "
+        "report's 'Other budgets' section sets beside this run's, on the same tasks (e.g. a longer "
+        "training or a larger network: what was tried where the budget falls short)",
+    )
+    parser.add_argument(
         "--note", default=None, help="a paragraph for the report's head (how the run was done, caveats)"
     )
     parser.add_argument(
@@ -149,6 +159,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --resume: write the report from the finished runs of --output-dir, run nothing",
     )
     return parser
+
+
+def load_other_records(args: argparse.Namespace, settings: dict) -> list[dict]:
+    """``--compare-with``: each record as {"path", "record", "differs"} (how its budget differs from
+    this run's), checked before anything runs: it exists, is a record of the same suite, and is not
+    this run's own."""
+    others = []
+    for path in args.compare_with:
+        if not path.exists():
+            raise SystemExit(f"--compare-with {path}: no such record of runs.")
+        if args.results_json is not None and path.resolve() == args.results_json.resolve():
+            raise SystemExit(f"--compare-with {path} is this run's own --results-json.")
+        record = results_file.load(path)
+        other = record.get("settings", {})
+        if not other.get("budget"):
+            raise SystemExit(f"--compare-with {path}: the record has no settings (no finished invocation).")
+        if other.get("suite", "panda") != settings["suite"]:
+            raise SystemExit(
+                f"--compare-with {path} is a record of the {other.get('suite', 'panda')} suite, this run is "
+                f"{settings['suite']}'s."
+            )
+        others.append(
+            {"path": str(path), "record": record, "differs": budget_changes(other, settings, FINGERPRINT)}
+        )
+    return others
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -166,6 +201,7 @@ def main(argv: list[str] | None = None) -> None:
         )
     if settings["trainings_from"]:
         check_trainings_from(settings)
+    other_records = load_other_records(args, settings)
     manifest = run_dir / "benchmark.json"
     if args.results_json is not None and args.results_json.exists():
         if not args.resume:
@@ -230,7 +266,7 @@ def main(argv: list[str] | None = None) -> None:
         note=args.note,
     )
     bench.save()
-    success_png, k_png = write_report(bench.results, args.results)
+    success_png, k_png = write_report(bench.results, args.results, other_records)
     kept = (
         f"from the runs of {args.output_dir or args.results_json}, nothing else written"
         if args.report_only

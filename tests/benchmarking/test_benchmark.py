@@ -517,7 +517,7 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
     source.mkdir()
     trained = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci", "--steps", "7"]))
     (source / "benchmark.json").write_text(json.dumps(trained))
-    with pytest.raises(SystemExit, match=r"another budget \(steps: \[7\] there, \[3\] here\)"):
+    with pytest.raises(SystemExit, match=r"another budget \(steps: 7 there, 3 here\)"):
         benchmark.main([*common, "--output-dir", str(run_dir), "--trainings-from", str(source)])
 
     # Same training budget, other evaluation: the run dir is new (its own fingerprint), and the
@@ -647,6 +647,73 @@ def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
     assert runner.periodic_steps(settings, diffusion) == []  # DP3's statistic is for PointFlowMatch
     assert "--save_freq=250" in runner.train_command(settings, cfm, "t", 0, Path("d"), Path("o"))
     assert "--save_freq=1000" in runner.train_command(settings, diffusion, "t", 0, Path("d"), Path("o"))
+
+
+def metaworld_record(budget: str, final: dict[str, float], periodic: dict[str, list[float]]) -> dict:
+    """A record of one CFM training (seed 0) per task of a Meta-World budget: its final success
+    and its periodic evaluations."""
+    argv = ["--suite", "metaworld", "--budget", budget, "--tasks", *final, "--seeds", "0"]
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(argv))
+    runs = {}
+    for task, success in final.items():
+        entry = {
+            "train_seconds": 60.0,
+            "main": {"success": success, "n_episodes": 50, "eval_seconds": 9.0, "num_inference_steps": 10},
+            "periodic": {
+                str(100 * (i + 1)): {"success": v, "n_episodes": 10} for i, v in enumerate(periodic[task])
+            },
+        }
+        runs[task] = {"pfm_cfm": {"0": entry}}
+    return {"settings": settings, "runs": runs, "demos": {}}
+
+
+def test_the_metaworld_report_measures_the_gap_to_dp3_and_sets_other_budgets_beside_it(tmp_path):
+    """The target line counts the tasks at or above DP3's published success by DP3's statistic and
+    names each shortfall; --compare-with adds another budget's numbers and what its budget changed;
+    a missing record, another suite's or the run's own is refused before anything runs."""
+    tasks = ["drawer-open-v3", "push-v3"]  # DP3 published: 100 and 51
+    main = metaworld_record(
+        "metaworld", {tasks[0]: 100.0, tasks[1]: 20.0}, {tasks[0]: [100.0] * 5, tasks[1]: [40.0] * 5}
+    )
+    wide = metaworld_record("wide", {tasks[1]: 50.0}, {tasks[1]: [60.0, 50.0, 40.0, 30.0, 20.0, 10.0]})
+    main_json, wide_json, results_md = tmp_path / "main.json", tmp_path / "wide.json", tmp_path / "RESULTS.md"
+    main_json.write_text(json.dumps(main))
+    wide_json.write_text(json.dumps(wide))
+    argv = ["--suite", "metaworld", "--tasks", *tasks, "--seeds", "0", "--resume", "--report-only"]
+    argv += ["--results-json", str(main_json), "--results", str(results_md)]
+
+    benchmark.main([*argv, "--compare-with", str(wide_json)])
+    markdown = results_md.read_text()
+    assert "at or above on 1 of the 2 tasks with a result, its mean 70.0 against DP3's 75.5" in markdown
+    assert "Short by (points): `push-v3` -11." in markdown
+    assert "at least 8 of the 12" not in markdown  # the target is the 12 tasks' only
+    rows = table_rows(markdown, "`metaworld")
+    assert rows[0][:4] == [
+        "`metaworld` (this report)",
+        "CFM / clean chunk, final checkpoint",
+        "100.0",
+        "20.0",
+    ]
+    assert rows[2][1:] == [
+        "CFM / clean chunk, final checkpoint",
+        "–",
+        "50.0",
+        "–",
+    ]  # no mean without every task
+    assert rows[3][1:4] == ["CFM / clean chunk, DP3's statistic", "–", "40.0"]  # the 5 best of 6: 60..20
+    assert table_rows(markdown, "DP3 (published)")[-1][2:] == ["100", "51", "75.5"]
+    assert "pfm_flags: `--policy.down_dims=[128,256,512]` there only" in markdown
+    assert json.loads(main_json.read_text()) == main and json.loads(wide_json.read_text()) == wide
+
+    panda_json = tmp_path / "panda.json"
+    panda_json.write_text(json.dumps(fake_results()))
+    for other, error in (
+        (tmp_path / "none.json", "no such record"),
+        (panda_json, "a record of the panda suite"),
+        (main_json, "this run's own --results-json"),
+    ):
+        with pytest.raises(SystemExit, match=error):
+            benchmark.main([*argv, "--compare-with", str(other)])
 
 
 @pytest.mark.slow
