@@ -166,6 +166,16 @@ def _setting_change(key: str, there, here) -> str:
     return f"{key}: {there} there, {here} here"
 
 
+def recording_finished(data_dir: Path) -> bool:
+    """Whether a pfm-record dataset was finalized: LeRobot writes ``meta/info.json`` when it
+    creates the dataset and the episodes' metadata (``meta/episodes/**.parquet``) only when it
+    finalizes, so a recording cut short has the first and not the second."""
+    episodes = data_dir / "meta" / "episodes"
+    return (
+        (data_dir / "meta" / "info.json").exists() and episodes.is_dir() and any(episodes.rglob("*.parquet"))
+    )
+
+
 def check_trainings_from(settings: dict) -> None:
     """``--trainings-from``: an earlier pfm-benchmark run with the same training budget."""
     source = Path(settings["trainings_from"])
@@ -631,17 +641,16 @@ class Benchmark:
 
     def record(self, task: str) -> Path | None:
         data_dir = self.trainings_dir / task / "data"
-        done = data_dir / "meta" / "info.json"
         if self.trainings_elsewhere:  # never record there
-            if not done.exists():
+            if not recording_finished(data_dir):
                 self.missing.append(str(data_dir))
                 step(f"{task}: no demos in --trainings-from {self.trainings_dir}; skipped")
                 return None
             step(f"{task}: re-using the demos at {data_dir} (--trainings-from)")
         else:
-            if data_dir.exists() and not done.exists() and not self.report_only:
+            if data_dir.exists() and not recording_finished(data_dir) and not self.report_only:
                 move_aside(data_dir)
-            if not done.exists():
+            if not recording_finished(data_dir):
                 doing = "not recorded (--report-only): " if self.report_only else "recording "
                 step(
                     f"{task}: {doing}{self.settings['num_episodes']} expert demos "
@@ -651,7 +660,12 @@ class Benchmark:
                 step(f"{task}: re-using the demos at {data_dir}")
             data_dir.parent.mkdir(parents=True, exist_ok=True)
             log = data_dir.parent / "record.log"
-            made = self.cli(record_command(self.settings, task, data_dir), log, record_progress, done.exists)
+            made = self.cli(
+                record_command(self.settings, task, data_dir),
+                log,
+                record_progress,
+                lambda: recording_finished(data_dir),
+            )
             if made is None:
                 return None
             seconds, command, commit = made

@@ -409,6 +409,20 @@ def test_a_training_cut_short_is_trained_again_not_evaluated(tmp_path):
     assert runner.trained_to(train, 1000)
 
 
+def test_a_recording_cut_short_is_recorded_again_not_trained_on(tmp_path):
+    """LeRobot writes a dataset's meta/info.json when it creates it and the episodes' metadata only
+    when it finalizes: a pfm-record stopped mid-way leaves the first without the second (seen: a
+    training then failed on "no parquet file in meta/episodes")."""
+    data = tmp_path / "data"
+    assert not runner.recording_finished(data)
+    (data / "meta").mkdir(parents=True)
+    (data / "meta" / "info.json").write_text("{}")
+    (data / "meta" / "episodes" / "chunk-000").mkdir(parents=True)  # created, still empty
+    assert not runner.recording_finished(data)
+    (data / "meta" / "episodes" / "chunk-000" / "file-000.parquet").write_bytes(b"")
+    assert runner.recording_finished(data)
+
+
 def test_the_report_lists_replaced_runs_with_their_old_result_and_why():
     replaced = [
         {"task": "open_drawer", "method": "pfm_cfm_so3", "seed": "0", "entry": {"main": {"success": 6.0}},
@@ -543,8 +557,9 @@ def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing
     ]
     benchmark.main([*report_only, "--trainings-from", str(source)])
     assert str(source / "close_door" / "data") in results_md.read_text()
-    (source / "close_door" / "data" / "meta").mkdir(parents=True)
+    (source / "close_door" / "data" / "meta" / "episodes").mkdir(parents=True)  # a finished recording
     (source / "close_door" / "data" / "meta" / "info.json").write_text("{}")
+    (source / "close_door" / "data" / "meta" / "episodes" / "file-000.parquet").write_bytes(b"")
     before = sorted(p.relative_to(source) for p in source.rglob("*"))
     run = [*args, "--resume", "--output-dir", str(run_dir), "--results", str(results_md)]
     benchmark.main([*run, "--trainings-from", str(source)])  # not --report-only: would it train?
