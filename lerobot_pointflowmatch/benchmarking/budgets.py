@@ -137,6 +137,10 @@ class Budget:
     # periodic_episodes episodes (DP3: 20), beside the final checkpoint's evaluation; 0: none.
     periodic_evals: int = 0
     periodic_episodes: int = 20
+    # Whose trainings get them: None, every PointFlowMatch method; else these methods only (the
+    # methods study compares final checkpoints, and skipping the others' periodic evaluations
+    # saves 30 of them per task and seed).
+    periodic_methods: tuple[str, ...] | None = None
     # Episodes each lerobot-eval runs side by side in one process (a SyncVectorEnv: one policy
     # call acts in all). Same episodes and seeds as one at a time. Meta-World, which calls the
     # policy every 3 steps, evaluates in half the time with 10; the Panda (every 8 steps, four
@@ -308,11 +312,12 @@ BUDGETS["metaworld_methods"] = replace(
     "hammer (medium), assembly and push (hard), k swept 1 to 16 for each PointFlowMatch objective "
     "and parametrization, 3 seeds x 50 episodes; run into the metaworld run's --output-dir with "
     "--resume, which re-uses its CFM trainings (estimated on 2 cores: 4 new trainings of about 12 "
-    "min, 30 periodic evaluations of about 40 s, 23 evaluations of 2 to 6 min per task and seed, so "
-    "about 2.5 h per task and seed, 30 h for 4 tasks x 3 seeds as one process)",
+    "min and 23 evaluations of 2 to 6 min per task and seed, periodic evaluations for the CFM "
+    "trainings only, so about 2 h per task and seed, 24 h for 4 tasks x 3 seeds as one process)",
     tasks=("drawer-open-v3", "hammer-v3", "assembly-v3", "push-v3"),
     ks=(1, 2, 4, 8, 16),
     methods=None,
+    periodic_methods=("pfm_cfm",),
 )
 # Whether the tasks where the metaworld budget falls short of DP3 lack training (seed 0 at 1000
 # steps: handle-pull-side 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, sweep

@@ -470,7 +470,13 @@ def render_markdown(
         f"| k sweep | {', '.join(map(str, ks)) + ' (CFM and DDIM)' if ks else 'none'} |",
         *(
             [
-                f"| periodic evaluations | {s['periodic_evals']} checkpoints of each PointFlowMatch training "
+                f"| periodic evaluations | {s['periodic_evals']} checkpoints of each "
+                + (
+                    f"training of {', '.join(f'`{m}`' for m in s['periodic_methods'])}"
+                    if s.get("periodic_methods") is not None
+                    else "PointFlowMatch training"
+                )
+                + " "
                 f"(every {s['steps'] // s['periodic_evals']} steps), {s['periodic_episodes']} episodes each "
                 "(for DP3's statistic) |"
             ]

@@ -83,6 +83,9 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         "diffusion_flags": list(budget.diffusion_flags),
         "periodic_evals": pick(getattr(args, "periodic_evals", None), budget.periodic_evals),
         "periodic_episodes": pick(getattr(args, "periodic_episodes", None), budget.periodic_episodes),
+        "periodic_methods": periodic_methods(
+            getattr(args, "periodic_methods", None), budget.periodic_methods
+        ),
         "eval_seed": EVAL_SEED,
         "eval_batch_size": pick(getattr(args, "eval_batch_size", None), budget.eval_batch_size),
         "trainings_from": str(args.trainings_from) if args.trainings_from else None,
@@ -255,10 +258,27 @@ def train_command(
     ]
 
 
+def periodic_methods(asked: list[str] | None, budget_methods: tuple[str, ...] | None) -> list[str] | None:
+    """``--periodic-methods`` (else the budget's): the PointFlowMatch methods that get periodic
+    evaluations, None for all; a ValueError names a method that is not one."""
+    chosen = asked if asked is not None else budget_methods
+    if chosen is None:
+        return None
+    pointflowmatch = [name for name, m in METHODS.items() if m.policy_type == "pointflowmatch"]
+    unknown = [name for name in chosen if name not in pointflowmatch]
+    if unknown:
+        raise ValueError(
+            f"--periodic-methods {unknown}: not PointFlowMatch methods (those are {pointflowmatch})."
+        )
+    return list(chosen)
+
+
 def periodic_steps(settings: dict, method: Method) -> list[int]:
-    """The training steps whose checkpoints make DP3's statistic (none for other methods)."""
+    """The training steps whose checkpoints make DP3's statistic (none for other methods, nor
+    for PointFlowMatch methods outside the settings' ``periodic_methods``)."""
     n = settings.get("periodic_evals", 0)
-    if not n or method.policy_type != "pointflowmatch":
+    chosen = settings.get("periodic_methods")
+    if not n or method.policy_type != "pointflowmatch" or (chosen is not None and method.name not in chosen):
         return []
     every = max(1, settings["steps"] // n)
     return [every * i for i in range(1, n + 1) if every * i <= settings["steps"]]

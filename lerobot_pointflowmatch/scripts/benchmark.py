@@ -94,6 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--periodic-episodes", type=int, default=None, help="episodes of each periodic evaluation"
     )
     parser.add_argument(
+        "--periodic-methods",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="the PointFlowMatch methods whose trainings get periodic evaluations (default: the budget's; "
+        "metaworld_methods: pfm_cfm only, every PointFlowMatch method elsewhere)",
+    )
+    parser.add_argument(
         "--episode-length",
         type=int,
         default=None,

@@ -662,6 +662,23 @@ def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
     assert runner.periodic_steps(settings, diffusion) == []  # DP3's statistic is for PointFlowMatch
     assert "--save_freq=250" in runner.train_command(settings, cfm, "t", 0, Path("d"), Path("o"))
     assert "--save_freq=1000" in runner.train_command(settings, diffusion, "t", 0, Path("d"), Path("o"))
+    # The methods study compares final checkpoints: periodic evaluations for CFM's trainings only.
+    study = runner.resolve_settings(
+        benchmark.build_parser().parse_args(["--suite", "metaworld", "--budget", "methods"])
+    )
+    ddim = benchmark_budgets.METHODS["pfm_ddim"]
+    assert (
+        runner.periodic_steps(study, cfm) == list(range(100, 1001, 100))
+        and runner.periodic_steps(study, ddim) == []
+    )
+    assert "--save_freq=1000" in runner.train_command(study, ddim, "t", 0, Path("d"), Path("o"))
+    asked = benchmark.build_parser().parse_args(["--suite", "metaworld", "--periodic-methods", "pfm_ddim"])
+    assert runner.periodic_steps(runner.resolve_settings(asked), ddim) != []
+    assert runner.periodic_steps(runner.resolve_settings(asked), cfm) == []
+    with pytest.raises(ValueError, match="not PointFlowMatch methods"):
+        runner.resolve_settings(
+            benchmark.build_parser().parse_args(["--periodic-methods", "diffusion_images"])
+        )
 
 
 def metaworld_record(budget: str, final: dict[str, float], periodic: dict[str, list[float]]) -> dict:
