@@ -65,6 +65,11 @@ def success_stats(results: dict, task: str, method: str) -> tuple[float, float, 
     return mean_std([r["main"]["success"] for r in seeds.values() if "main" in r])
 
 
+def seeds_with_result(results: dict, tasks: list[str], method: str) -> int:
+    """The most training seeds with a final result that ``method`` has on any of ``tasks``."""
+    return max((success_stats(results, t, method) or (0, 0, 0))[2] for t in tasks)
+
+
 def across_tasks(results: dict, method: str, tasks: list[str], value) -> tuple[float, float, int] | None:
     """Per training seed, the mean over tasks of ``value(entry)``; then mean and std over seeds.
 
@@ -363,9 +368,7 @@ def other_budgets_section(results: dict, tasks: list[str], others: list[dict], m
         record = other["record"]
         budget = record["settings"]["budget"]
         trained = [m for m in table_methods(record, tasks) if not METHODS[m].rollout]
-        seeds = ", ".join(
-            f"{m} {max((success_stats(record, t, m) or (0, 0, 0))[2] for t in tasks)}" for m in trained
-        )
+        seeds = ", ".join(f"{m} {seeds_with_result(record, tasks, m)}" for m in trained)
         description = f": {BUDGETS[budget].description}" if budget in BUDGETS else ""
         differs = f" Against this report's budget: {other['differs']}." if other.get("differs") else ""
         lines.append(
@@ -499,11 +502,11 @@ def render_markdown(
         "",
         *success_table(results, tasks, methods, metaworld),
     ]
-    n_seeds = {m: max([success_stats(results, t, m) or (0, 0, 0) for t in tasks], key=lambda x: x[2])[2]
-               for m in methods}  # fmt: skip
     lines += [
         "",
-        "Seeds with a result per method: " + ", ".join(f"{m} {n_seeds[m]}" for m in methods) + ".",
+        "Seeds with a result per method: "
+        + ", ".join(f"{m} {seeds_with_result(results, tasks, m)}" for m in methods)
+        + ".",
         *(
             [*METAWORLD_NOTES, *target_lines(results, tasks, methods)]
             if metaworld

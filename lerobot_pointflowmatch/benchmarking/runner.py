@@ -173,10 +173,8 @@ def recording_finished(data_dir: Path) -> bool:
     """Whether a pfm-record dataset was finalized: LeRobot writes ``meta/info.json`` when it
     creates the dataset and the episodes' metadata (``meta/episodes/**.parquet``) only when it
     finalizes, so a recording cut short has the first and not the second."""
-    episodes = data_dir / "meta" / "episodes"
-    return (
-        (data_dir / "meta" / "info.json").exists() and episodes.is_dir() and any(episodes.rglob("*.parquet"))
-    )
+    meta = data_dir / "meta"
+    return (meta / "info.json").exists() and any((meta / "episodes").rglob("*.parquet"))
 
 
 def check_trainings_from(settings: dict) -> None:
