@@ -15,7 +15,8 @@ Layout::
 It is saved after every result. Several pfm-benchmark processes may run into one
 ``--output-dir`` (one per seed, or a methods study beside the main run): each save re-reads the
 file under a lock and writes back only the sub-runs this process touched, so none overwrites
-another's. ``--results-json PATH`` keeps a second copy (e.g. beside the report, under version control);
+another's (and none runs a sub-run another is running: :func:`~.runner.claimed`).
+``--results-json PATH`` keeps a second copy (e.g. beside the report, under version control);
 ``--resume`` re-uses every sub-run the record holds complete even where the run directory's files
 (checkpoints, ``eval_info.json``) are gone.
 """

@@ -9,6 +9,8 @@ methods and budgets are in :mod:`~lerobot_pointflowmatch.benchmarking.budgets`, 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
 import math
 import os
@@ -18,7 +20,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import datetime
 from pathlib import Path
 
@@ -524,6 +526,30 @@ def set_aside_earlier_training(sub: Path) -> None:
     step(f"    moved the earlier training's logs and evaluations aside to {target}")
 
 
+@contextlib.contextmanager
+def claimed(lock_file: Path, wait: bool = False) -> Iterator[bool]:
+    """Hold ``lock_file`` (created) exclusively while the block runs; yields True once held, False
+    at once when another process holds it and not ``wait``. Several pfm-benchmark processes may
+    share one --output-dir with overlapping --tasks: a sub-run is run by one of them, never two
+    (two once wrote into one log). The OS drops the lock when its holder dies, so a killed run
+    leaves no stale claim."""
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_file, "w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+# In a sub-run's directory while a process runs it; in a task's while one records its demos.
+RUNNING_LOCK, RECORDING_LOCK = ".running.lock", ".recording.lock"
+
+
 def move_aside(path: Path) -> None:
     """An unfinished sub-run: keep it, under another name, for inspection."""
     target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
@@ -666,32 +692,47 @@ class Benchmark:
                 return None
             step(f"{task}: re-using the demos at {data_dir} (--trainings-from)")
         else:
-            if data_dir.exists() and not recording_finished(data_dir) and not self.report_only:
-                move_aside(data_dir)
-            if not recording_finished(data_dir):
-                doing = "not recorded (--report-only): " if self.report_only else "recording "
-                step(
-                    f"{task}: {doing}{self.settings['num_episodes']} expert demos "
-                    f"(+ the {self.settings['image_camera']} image)"
-                )
-            else:
-                step(f"{task}: re-using the demos at {data_dir}")
-            data_dir.parent.mkdir(parents=True, exist_ok=True)
-            log = data_dir.parent / "record.log"
-            made = self.cli(
-                record_command(self.settings, task, data_dir),
-                log,
-                record_progress,
-                lambda: recording_finished(data_dir),
+            # Wait for another process recording these demos, then re-use them: never move its
+            # unfinished recording aside.
+            lock = (
+                contextlib.nullcontext()
+                if self.report_only
+                else claimed(data_dir.parent / RECORDING_LOCK, True)
             )
-            if made is None:
-                return None
-            seconds, command, commit = made
-            if not self.report_only:
-                self.results["demos"][task] = {"command": command, "seconds": seconds, "commit": commit}
-                self.touched_demos.add(task)
+            with lock:
+                if not self.record_here(task, data_dir):
+                    return None
         self.recordings[task] = self.demos_recording(task, data_dir)
         return data_dir
+
+    def record_here(self, task: str, data_dir: Path) -> bool:
+        """Record ``task``'s demos into this run's ``data_dir`` unless they are there; False when
+        pfm-record failed or, with ``report_only``, they are not there."""
+        if data_dir.exists() and not recording_finished(data_dir) and not self.report_only:
+            move_aside(data_dir)
+        if not recording_finished(data_dir):
+            doing = "not recorded (--report-only): " if self.report_only else "recording "
+            step(
+                f"{task}: {doing}{self.settings['num_episodes']} expert demos "
+                f"(+ the {self.settings['image_camera']} image)"
+            )
+        else:
+            step(f"{task}: re-using the demos at {data_dir}")
+        data_dir.parent.mkdir(parents=True, exist_ok=True)
+        log = data_dir.parent / "record.log"
+        made = self.cli(
+            record_command(self.settings, task, data_dir),
+            log,
+            record_progress,
+            lambda: recording_finished(data_dir),
+        )
+        if made is None:
+            return False
+        seconds, command, commit = made
+        if not self.report_only:
+            self.results["demos"][task] = {"command": command, "seconds": seconds, "commit": commit}
+            self.touched_demos.add(task)
+        return True
 
     def demos_recording(self, task: str, data_dir: Path) -> dict:
         """How the demos' clouds were made: every evaluation of ``task`` makes its clouds alike.
@@ -729,6 +770,16 @@ class Benchmark:
         if self.recorded(task, method, seed):
             step(f"{where}: every result recorded ({results_file.RESULTS_FILE}); re-used")
             return
+        if self.report_only:
+            self.run_sub_run(task, method, seed, where)
+            return
+        with claimed(self.run_dir / task / method.name / f"seed{seed}" / RUNNING_LOCK) as mine:
+            if mine:
+                self.run_sub_run(task, method, seed, where)
+            else:  # its entry untouched here: this process's saves leave the other's results be
+                step(f"{where}: another pfm-benchmark process is running it now; skipped here")
+
+    def run_sub_run(self, task: str, method: Method, seed: int, where: str) -> None:
         data_dir = self.demos(task)
         if data_dir is None:
             if self.report_only and not self.trainings_elsewhere:  # the demos are listed once

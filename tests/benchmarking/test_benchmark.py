@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import threading
 from pathlib import Path
 
 import pytest
@@ -244,6 +245,41 @@ def test_processes_writing_one_record_keep_each_others_runs(tmp_path):
     path.write_text("[1, 2]")
     with pytest.raises(SystemExit, match="not a pfm-benchmark record"):
         results_file.load(path)
+
+
+def test_a_sub_run_another_process_is_running_is_skipped_and_demos_being_recorded_are_waited_for(
+    tmp_path, capsys
+):
+    """Processes sharing one --output-dir with overlapping --tasks: the second to reach a sub-run
+    leaves it to the first (it once truncated the first's evaluation log), its entry untouched so
+    that its saves keep the first's results; demos being recorded are waited for, not moved aside."""
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    bench = runner.Benchmark(settings, tmp_path)
+    method = benchmark_budgets.METHODS["pfm_cfm"]
+    sub = tmp_path / "close_door" / "pfm_cfm" / "seed0"
+    with runner.claimed(sub / runner.RUNNING_LOCK) as first:  # the first process, running it
+        assert first
+        bench.run_method("close_door", method, 0)
+    assert "another pfm-benchmark process is running it now; skipped here" in capsys.readouterr().out
+    assert not (tmp_path / "close_door" / "data").exists() and not (sub / "train.log").exists()
+    assert bench.touched == set() and bench.results["runs"] == {}
+    with runner.claimed(sub / runner.RUNNING_LOCK) as again:  # released when its holder is done
+        assert again
+
+    lock, order = tmp_path / "close_door" / runner.RECORDING_LOCK, []
+
+    def second_recorder() -> None:
+        with runner.claimed(lock, wait=True) as held:
+            order.append(("second", held))
+
+    with runner.claimed(lock, wait=True):
+        waiting = threading.Thread(target=second_recorder)
+        waiting.start()
+        waiting.join(timeout=0.5)
+        assert waiting.is_alive()  # still waiting for the first
+        order.append(("first done", True))
+    waiting.join(timeout=10)
+    assert order == [("first done", True), ("second", True)]
 
 
 def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(tmp_path):
