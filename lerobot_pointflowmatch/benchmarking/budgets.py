@@ -4,8 +4,9 @@ Every method trains on a task's one set of recorded demos with the same budget (
 steps, batch, seeds) and is evaluated on the same episodes; a budget's fields are each
 overridable by a ``pfm-benchmark`` flag. A budget belongs to one suite
 (:mod:`~lerobot_pointflowmatch.envs.suites`): ``ci``, ``cpu``, ``cpu_long`` and ``paper`` are the
-Panda's; ``metaworld_ci``, ``metaworld`` and ``metaworld_paper`` Meta-World's (``pfm-benchmark
---suite metaworld --budget ci`` finds ``metaworld_ci``).
+Panda's; ``metaworld_ci``, ``metaworld`` (the table), ``metaworld_methods``, ``metaworld_1k``,
+``metaworld_wide`` and ``metaworld_paper`` Meta-World's (``pfm-benchmark --suite metaworld
+--budget ci`` finds ``metaworld_ci``).
 """
 
 from __future__ import annotations
@@ -274,13 +275,14 @@ BUDGETS["metaworld_ci"] = replace(
     periodic_episodes=1,
     eval_batch_size=10,
 )
-BUDGETS["metaworld"] = Budget(
-    description="DP3's 12 tasks x 3 seeds for PointFlowMatch (CFM) on a 2-core CPU in a night: 10 "
-    "demos, 512 points, 1000 steps at batch 32, 50 evaluation episodes, 10 periodic evaluations "
-    "of 10 episodes for DP3's statistic, no k sweep (measured with another job on the second "
-    "core: 10 min of training, 5 min for 50 episodes of a task it solves and up to 13 min of one "
-    "it fails, about 1 min per periodic evaluation; 20 to 35 min per task and seed, so about 8 h "
-    "as two processes, one per seed); the other methods and the k sweep: --methods, --ks, --tasks",
+# The 1000-step budget, the first one run (seed 0 on the 12 tasks: DP3's statistic 64.7 against
+# DP3's 85.4, the periodic success still rising at the last step on the tasks it falls short on).
+BUDGETS["metaworld_1k"] = Budget(
+    description="DP3's 12 tasks x 3 seeds for PointFlowMatch (CFM), 1000 steps at batch 32: 10 demos, "
+    "512 points, 50 evaluation episodes, 10 periodic evaluations of 10 episodes for DP3's statistic, "
+    "no k sweep (measured with another job on the second core: 10 min of training, 5 min for 50 "
+    "episodes of a task it solves and up to 13 min of one it fails, about 1 min per periodic "
+    "evaluation; 20 to 35 min per task and seed, so about 8 h as two processes, one per seed)",
     suite="metaworld",
     tasks=METAWORLD_TASKS,
     seeds=(0, 1, 2),
@@ -302,49 +304,49 @@ BUDGETS["metaworld"] = Budget(
     periodic_episodes=10,
     eval_batch_size=10,
 )
+# The table (pfm-benchmark --suite metaworld): 1000 steps trained 3x longer, the cosine schedule
+# stretched with it (seed 0 on the 12 tasks: DP3's statistic 84.0 against 85.4, at or above DP3 on
+# 8 of them).
+BUDGETS["metaworld"] = replace(
+    BUDGETS["metaworld_1k"],
+    description="DP3's 12 tasks x 3 seeds for PointFlowMatch (CFM) on a 2-core CPU: 10 demos, 512 "
+    "points, 3000 steps at batch 32 (about 110 epochs of 10 demos), 50 evaluation episodes, 10 "
+    "periodic evaluations of 10 episodes over the 3000 steps for DP3's statistic, no k sweep "
+    "(measured for seed 0 with another job on the second core: 17 to 33 min of training and 7 to "
+    "30 min of evaluations, 30 to 63 min per task and seed, median 38, so about 8 h a seed and 12 h "
+    "for 12 tasks x 3 seeds as two processes, one per seed); the other methods and the k sweep: "
+    "--budget methods",
+    steps=3000,
+)
 # The methods study (issue: DDIM, the image baseline and every parametrization on at least 4
-# tasks, k swept for each): the metaworld budget's trainings on one task of each difficulty
-# group from easy to hard, into the metaworld run's --output-dir (--resume), whose CFM
-# trainings it re-uses; its report (docs/RESULTS_metaworld.md) then has a table of its own.
+# tasks, k swept for each): the table's trainings on one task of each difficulty group from easy
+# to hard, into the table's --output-dir (--resume), whose CFM trainings it re-uses; the report
+# (docs/RESULTS_metaworld.md) then has a table of its own for them.
 BUDGETS["metaworld_methods"] = replace(
     BUDGETS["metaworld"],
     description="the metaworld budget for every method and parametrization on drawer-open (easy), "
     "hammer (medium), assembly and push (hard), k swept 1 to 16 for each PointFlowMatch objective "
     "and parametrization, 3 seeds x 50 episodes; run into the metaworld run's --output-dir with "
-    "--resume, which re-uses its CFM trainings (estimated on 2 cores: 4 new trainings of about 12 "
+    "--resume, which re-uses its CFM trainings (estimated on 2 cores: 4 new trainings of about 25 "
     "min and 23 evaluations of 2 to 6 min per task and seed, periodic evaluations for the CFM "
-    "trainings only, so about 2 h per task and seed, 24 h for 4 tasks x 3 seeds as one process)",
+    "trainings only, so about 3.5 h per task and seed, 40 h for 4 tasks x 3 seeds as one process, "
+    "20 h as two)",
     tasks=("drawer-open-v3", "hammer-v3", "assembly-v3", "push-v3"),
     ks=(1, 2, 4, 8, 16),
     methods=None,
     periodic_methods=("pfm_cfm",),
 )
-# Whether the tasks where the metaworld budget falls short of DP3 lack training (seed 0 at 1000
-# steps: handle-pull-side 10 % against 85, hammer 32 against 76, coffee-pull 44 against 87, sweep
-# 82 against 96, assembly 64 against 99; the periodic success still rising at the last step): the
-# same, 3x longer, periodic evaluations spread over it; every task, so that it can stand as the
-# table too (run the short-fall tasks first with --tasks).
-BUDGETS["metaworld_x3"] = replace(
-    BUDGETS["metaworld"],
-    description="the metaworld budget trained 3x longer (3000 steps at batch 32, about 110 epochs of "
-    "10 demos; the cosine schedule stretched with it), 10 periodic evaluations of 10 episodes over "
-    "the 3000 steps (measured with another job on the second core: 16 to 25 min of training and "
-    "about 15 min of evaluations per task and seed, so about 10 h for 12 tasks x 3 seeds as two "
-    "processes)",
-    steps=3000,
-    methods=("pfm_cfm", "random_actions"),
-)
 # Whether the short-fall tasks lack capacity rather than training (coffee-pull: periodic success
-# flat at 30 to 60 % from step 300 to 3000 under metaworld_x3, final 54 % against DP3's 87): the
-# metaworld budget's 1000 steps with a 4x wider U-Net, less training compute than metaworld_x3.
+# flat at 30 to 60 % from step 300 to 3000 under the metaworld budget, final 54 % against DP3's
+# 87): 1000 steps with a 4x wider U-Net, less training compute than the metaworld budget's 3000.
 WIDE_UNET_FLAGS = ("--policy.down_dims=[128,256,512]",)
 BUDGETS["metaworld_wide"] = replace(
-    BUDGETS["metaworld"],
-    description="the metaworld budget (1000 steps at batch 32) with a 4x wider U-Net (down_dims 128, "
-    "256, 512: 34 M parameters against 2.9 M), less training compute than metaworld_x3 (measured "
-    "with another job on the second core: 0.87 s against 0.45 s a training step, 12 to 14 min a "
-    "training against x3's 17 to 33; a policy call 114 to 140 ms against 38 to 85), whether the "
-    "tasks 1000 steps fall short on lack capacity or training",
+    BUDGETS["metaworld_1k"],
+    description="the metaworld_1k budget (1000 steps at batch 32) with a 4x wider U-Net (down_dims "
+    "128, 256, 512: 34 M parameters against 2.9 M), less training compute than the metaworld "
+    "budget's 3000 steps (measured with another job on the second core: 0.87 s against 0.45 s a "
+    "training step, 12 to 14 min a training against 17 to 33; a policy call 114 to 140 ms against "
+    "38 to 85), whether the tasks 1000 steps fall short on lack capacity or training",
     pfm_flags=(*METAWORLD_POLICY_FLAGS, *WIDE_UNET_FLAGS),
     methods=("pfm_cfm", "random_actions"),
 )

@@ -661,14 +661,16 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     assert set(study["tasks"]) < set(main_run["tasks"]) and len(study["tasks"]) >= 4
     assert {"pfm_ddim", "pfm_cfm_velocity", "pfm_ddim_sample", "diffusion_images"} <= set(study["methods"])
     assert study["ks"] == [1, 2, 4, 8, 16]
-    # The longer training on the short-fall tasks differs from the main run in its steps alone.
-    longer = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "x3"]))
-    assert [k for k in runner.FINGERPRINT if longer[k] != main_run[k]] == ["steps"]
-    assert longer["steps"] == 3 * main_run["steps"] and longer["tasks"] == main_run["tasks"]
-    # The wider network differs in its U-Net widths alone.
+    # The table trains 3x as long as the first budget run, and differs from it in nothing else.
+    assert main_run["budget"] == "metaworld" and main_run["steps"] == 3000
+    shorter = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "1k"]))
+    assert [k for k in runner.FINGERPRINT if shorter[k] != main_run[k]] == ["steps"]
+    assert main_run["steps"] == 3 * shorter["steps"] and shorter["tasks"] == main_run["tasks"]
+    assert shorter["methods"] == main_run["methods"] == ["pfm_cfm", "random_actions", "expert"]
+    # The wider network differs from the 1000-step budget in its U-Net widths alone.
     wide = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "wide"]))
-    assert [k for k in runner.FINGERPRINT if wide[k] != main_run[k]] == ["pfm_flags"]
-    assert set(wide["pfm_flags"]) - set(main_run["pfm_flags"]) == {"--policy.down_dims=[128,256,512]"}
+    assert [k for k in runner.FINGERPRINT if wide[k] != shorter[k]] == ["pfm_flags"]
+    assert set(wide["pfm_flags"]) - set(shorter["pfm_flags"]) == {"--policy.down_dims=[128,256,512]"}
     for argv, message in (
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
@@ -704,10 +706,10 @@ def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
     )
     ddim = benchmark_budgets.METHODS["pfm_ddim"]
     assert (
-        runner.periodic_steps(study, cfm) == list(range(100, 1001, 100))
+        runner.periodic_steps(study, cfm) == list(range(300, 3001, 300))
         and runner.periodic_steps(study, ddim) == []
     )
-    assert "--save_freq=1000" in runner.train_command(study, ddim, "t", 0, Path("d"), Path("o"))
+    assert "--save_freq=3000" in runner.train_command(study, ddim, "t", 0, Path("d"), Path("o"))
     asked = benchmark.build_parser().parse_args(["--suite", "metaworld", "--periodic-methods", "pfm_ddim"])
     assert runner.periodic_steps(runner.resolve_settings(asked), ddim) != []
     assert runner.periodic_steps(runner.resolve_settings(asked), cfm) == []
