@@ -718,7 +718,8 @@ class Benchmark:
             )
         else:
             step(f"{task}: re-using the demos at {data_dir}")
-        data_dir.parent.mkdir(parents=True, exist_ok=True)
+        if not self.report_only:  # which writes nothing but the report
+            data_dir.parent.mkdir(parents=True, exist_ok=True)
         log = data_dir.parent / "record.log"
         made = self.cli(
             record_command(self.settings, task, data_dir),

@@ -490,7 +490,7 @@ def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
     assert "## Not run yet" in markdown and "close_door/record" in markdown
     assert "> Two jobs shared the CPU." in markdown
     assert f"\npfm-benchmark --budget ci --results {results_md}\n" in markdown  # regenerates it from scratch
-    assert not (run_dir / "close_door" / "data").exists()  # nothing was recorded or trained
+    assert [p.name for p in run_dir.iterdir()] == ["benchmark.json"]  # nothing recorded, trained, made
 
 
 def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, capsys):
