@@ -65,9 +65,11 @@ def success_stats(results: dict, task: str, method: str) -> tuple[float, float, 
     return mean_std([r["main"]["success"] for r in seeds.values() if "main" in r])
 
 
-def seeds_with_result(results: dict, tasks: list[str], method: str) -> int:
-    """The most training seeds with a final result that ``method`` has on any of ``tasks``."""
-    return max((success_stats(results, t, method) or (0, 0, 0))[2] for t in tasks)
+def seeds_with_result(results: dict, tasks: list[str], method: str) -> str:
+    """How many training seeds with a final result ``method`` has per task of ``tasks``: "3", or
+    "1 to 3" where the tasks differ."""
+    counts = [(success_stats(results, t, method) or (0, 0, 0))[2] for t in tasks]
+    return f"{min(counts)}" if min(counts) == max(counts) else f"{min(counts)} to {max(counts)}"
 
 
 def across_tasks(results: dict, method: str, tasks: list[str], value) -> tuple[float, float, int] | None:
