@@ -327,10 +327,11 @@ BUDGETS["metaworld_methods"] = replace(
     description="the metaworld budget for every method and parametrization on drawer-open (easy), "
     "hammer (medium), assembly and push (hard), k swept 1 to 16 for each PointFlowMatch objective "
     "and parametrization, 3 seeds x 50 episodes; run into the metaworld run's --output-dir with "
-    "--resume, which re-uses its CFM trainings (estimated on 2 cores: 4 new trainings of about 25 "
-    "min and 23 evaluations of 2 to 6 min per task and seed, periodic evaluations for the CFM "
-    "trainings only, so about 3.5 h per task and seed, 40 h for 4 tasks x 3 seeds as one process, "
-    "20 h as two)",
+    "--resume, which re-uses its CFM trainings (estimated on 2 cores: 3 new PointFlowMatch "
+    "trainings of about 25 min, LeRobot's diffusion on the image at 3 to 4 s a step (measured on "
+    "the Panda), so 2.5 to 3 h, and 23 evaluations of 2 to 6 min per task and seed, periodic "
+    "evaluations for the CFM trainings only: about 6 h per task and seed, 70 h for 4 tasks x 3 "
+    "seeds as one process, 35 h as two; run the image baseline on one seed first)",
     tasks=("drawer-open-v3", "hammer-v3", "assembly-v3", "push-v3"),
     ks=(1, 2, 4, 8, 16),
     methods=None,
