@@ -15,7 +15,7 @@ Layout::
 It is saved after every result. Several pfm-benchmark processes may run into one
 ``--output-dir`` (one per seed, or a methods study beside the main run): each save re-reads the
 file under a lock and writes back only the sub-runs this process touched, so none overwrites
-another's (and none runs a sub-run another is running: :func:`~.runner.claimed`).
+another's (and none runs a sub-run another is running: :func:`~.locks.claimed`).
 ``--results-json PATH`` keeps a second copy (e.g. beside the report, under version control);
 ``--resume`` re-uses every sub-run the record holds complete even where the run directory's files
 (checkpoints, ``eval_info.json``) are gone.
@@ -23,12 +23,12 @@ another's (and none runs a sub-run another is running: :func:`~.runner.claimed`)
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import os
 from collections import Counter
 from pathlib import Path
+
+from lerobot_pointflowmatch.benchmarking.locks import claimed
 
 RESULTS_FILE = "results.json"
 
@@ -66,23 +66,12 @@ def merge(base: dict, other: dict) -> dict:
     return out
 
 
-@contextlib.contextmanager
-def _locked(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(f".{path.name}.lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-
-
 def save(path: Path, record: dict, touched: set[tuple[str, str, str]], touched_demos: set[str]) -> None:
     """Write ``record`` to ``path``: the sub-runs (task, method, seed) and demos in ``touched`` from
     ``record``, every other one as the file holds it now (another process may have written it),
     else as ``record`` holds it; the top-level fields are ``record``'s. Atomic: a reader never
     sees half a file."""
-    with _locked(path):
+    with claimed(path.with_name(f".{path.name}.lock"), wait=True):
         on_disk = load(path)
         mine = {"runs": {}, "demos": {task: record["demos"][task] for task in touched_demos}}
         for task, method, seed in touched:

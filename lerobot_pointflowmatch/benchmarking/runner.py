@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -20,13 +19,14 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.benchmarking import results_file
 from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, METHODS, Method, budget_name
+from lerobot_pointflowmatch.benchmarking.locks import claimed
 from lerobot_pointflowmatch.cli import (
     EVAL_SEED,
     cli_env,
@@ -526,26 +526,6 @@ def set_aside_earlier_training(sub: Path) -> None:
     step(f"    moved the earlier training's logs and evaluations aside to {target}")
 
 
-@contextlib.contextmanager
-def claimed(lock_file: Path, wait: bool = False) -> Iterator[bool]:
-    """Hold ``lock_file`` (created) exclusively while the block runs; yields True once held, False
-    at once when another process holds it and not ``wait``. Several pfm-benchmark processes may
-    share one --output-dir with overlapping --tasks: a sub-run is run by one of them, never two
-    (two once wrote into one log). The OS drops the lock when its holder dies, so a killed run
-    leaves no stale claim."""
-    lock_file.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_file, "w") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            yield False
-            return
-        try:
-            yield True
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 # In a sub-run's directory while a process runs it; in a task's while one records its demos.
 RUNNING_LOCK, RECORDING_LOCK = ".running.lock", ".recording.lock"
 
@@ -771,10 +751,8 @@ class Benchmark:
         if self.recorded(task, method, seed):
             step(f"{where}: every result recorded ({results_file.RESULTS_FILE}); re-used")
             return
-        if self.report_only:
-            self.run_sub_run(task, method, seed, where)
-            return
-        with claimed(self.run_dir / task / method.name / f"seed{seed}" / RUNNING_LOCK) as mine:
+        sub_lock = self.run_dir / task / method.name / f"seed{seed}" / RUNNING_LOCK
+        with contextlib.nullcontext(True) if self.report_only else claimed(sub_lock) as mine:
             if mine:
                 self.run_sub_run(task, method, seed, where)
             else:  # its entry untouched here: this process's saves leave the other's results be

@@ -13,8 +13,8 @@ import pytest
 
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.benchmarking import budgets as benchmark_budgets
+from lerobot_pointflowmatch.benchmarking import locks, results_file, runner
 from lerobot_pointflowmatch.benchmarking import report as benchmark_report
-from lerobot_pointflowmatch.benchmarking import results_file, runner
 from lerobot_pointflowmatch.cli import console_script
 from lerobot_pointflowmatch.scripts import benchmark, quickstart
 
@@ -257,22 +257,22 @@ def test_a_sub_run_another_process_is_running_is_skipped_and_demos_being_recorde
     bench = runner.Benchmark(settings, tmp_path)
     method = benchmark_budgets.METHODS["pfm_cfm"]
     sub = tmp_path / "close_door" / "pfm_cfm" / "seed0"
-    with runner.claimed(sub / runner.RUNNING_LOCK) as first:  # the first process, running it
+    with locks.claimed(sub / runner.RUNNING_LOCK) as first:  # the first process, running it
         assert first
         bench.run_method("close_door", method, 0)
     assert "another pfm-benchmark process is running it now; skipped here" in capsys.readouterr().out
     assert not (tmp_path / "close_door" / "data").exists() and not (sub / "train.log").exists()
     assert bench.touched == set() and bench.results["runs"] == {}
-    with runner.claimed(sub / runner.RUNNING_LOCK) as again:  # released when its holder is done
+    with locks.claimed(sub / runner.RUNNING_LOCK) as again:  # released when its holder is done
         assert again
 
     lock, order = tmp_path / "close_door" / runner.RECORDING_LOCK, []
 
     def second_recorder() -> None:
-        with runner.claimed(lock, wait=True) as held:
+        with locks.claimed(lock, wait=True) as held:
             order.append(("second", held))
 
-    with runner.claimed(lock, wait=True):
+    with locks.claimed(lock, wait=True):
         waiting = threading.Thread(target=second_recorder)
         waiting.start()
         waiting.join(timeout=0.5)
