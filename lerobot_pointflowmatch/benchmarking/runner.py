@@ -42,7 +42,8 @@ from lerobot_pointflowmatch.envs.suites import get_suite
 LATENCY_FILE = "latency.json"
 # lerobot-eval writes videos of its first 10 episodes (fixed, on every supported line); the envs
 # render no others (--env.video_episodes). A periodic evaluation, which only scores a checkpoint
-# along the training, renders its first episode.
+# along the training, renders its first episode, or none where its episodes run in a batch; the
+# videos of episodes not rendered (black frames) are removed after the evaluation.
 LEROBOT_EVAL_VIDEOS = 10
 PERIODIC_EVAL_VIDEOS = 1
 
@@ -327,7 +328,7 @@ def eval_command(
 
     length = settings["episode_length"]
     n_episodes = episodes or settings["eval_episodes"]
-    batch = min(settings["eval_batch_size"], n_episodes)
+    batch = eval_batch(settings, episodes)
     return [
         console_script("lerobot-eval"),
         f"--policy.path={checkpoint}",
@@ -342,6 +343,54 @@ def eval_command(
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
     ]
+
+
+def eval_batch(settings: dict, episodes: int | None = None) -> int:
+    """The envs lerobot-eval steps side by side: the budget's batch, never more than the episodes."""
+    return min(settings["eval_batch_size"], episodes or settings["eval_episodes"])
+
+
+def rendered_episodes(settings: dict, episodes: int | None, videos: int) -> int:
+    """How many of lerobot-eval's first episodes the envs render (:func:`eval_command`): each env
+    of a batch renders its first ``videos // batch``, so whole batches of them."""
+    batch = eval_batch(settings, episodes)
+    return videos // batch * batch
+
+
+def remove_black_videos(eval_dir: Path, rendered: int) -> list[Path]:
+    """Remove lerobot-eval's videos of the episodes past the first ``rendered`` (the env rendered
+    none of their frames) and their paths in ``eval_info.json``; the removed videos.
+
+    lerobot-eval names them ``eval_episode_<n>.mp4``, n counting its rendered episodes in order."""
+    black = [
+        video
+        for video in sorted(eval_dir.glob("videos/**/eval_episode_*.mp4"))
+        if int(video.stem.rsplit("_", 1)[1]) >= rendered
+    ]
+    if not black:
+        return []
+    # Matched by their path under eval_dir: lerobot-eval writes them as its --output_dir was given.
+    gone = tuple(str(video.relative_to(eval_dir)) for video in black)
+    for video in black:
+        video.unlink()
+
+    def keep_existing(node):
+        # "video_paths" sits in the overall and per-task entries, where each LeRobot line puts them.
+        if isinstance(node, dict):
+            return {
+                key: [path for path in value if not str(path).endswith(gone)]
+                if key == "video_paths" and isinstance(value, list)
+                else keep_existing(value)
+                for key, value in node.items()
+            }
+        if isinstance(node, list):
+            return [keep_existing(value) for value in node]
+        return node
+
+    info_path = eval_dir / "eval_info.json"
+    if info_path.exists():
+        info_path.write_text(json.dumps(keep_existing(json.loads(info_path.read_text())), indent=2))
+    return black
 
 
 def shown(command: list[str]) -> str:
@@ -862,6 +911,8 @@ class Benchmark:
         made = self.cli(command, sub / f"{name}.log", eval_progress, info_path.exists)
         if made is None:
             return None
+        if not self.report_only:
+            remove_black_videos(eval_dir, rendered_episodes(settings, episodes, videos))
         seconds, shown_command, _ = made
         overall = json.loads(info_path.read_text())["overall"]
         result = {

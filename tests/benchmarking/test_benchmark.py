@@ -554,6 +554,39 @@ def test_evaluations_make_their_clouds_as_the_reused_demos_were_made(tmp_path, c
     assert kwargs["cloud_key"] == compat.ENV_CLOUD_KEY
 
 
+def test_the_videos_of_episodes_the_env_did_not_render_are_removed(tmp_path):
+    """lerobot-eval writes its first 10 episodes' videos whatever the env renders: a batched
+    periodic evaluation renders none of them, one at a time its first; the black ones go, and
+    eval_info.json lists only the videos left."""
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "ci"]))
+    batched = settings | {"eval_batch_size": 10, "eval_episodes": 50}
+    assert runner.rendered_episodes(batched, None, runner.LEROBOT_EVAL_VIDEOS) == 10
+    assert runner.rendered_episodes(batched, 10, runner.PERIODIC_EVAL_VIDEOS) == 0
+    assert runner.rendered_episodes(batched | {"eval_batch_size": 4}, None, 10) == 8  # whole batches
+    alone = settings | {"eval_batch_size": 1}
+    assert runner.rendered_episodes(alone, 10, runner.PERIODIC_EVAL_VIDEOS) == 1
+
+    eval_dir = tmp_path / "periodic_000200"
+    videos = eval_dir / "videos" / "drawer-open_0"
+    videos.mkdir(parents=True)
+    paths = [videos / f"eval_episode_{n}.mp4" for n in range(12)]
+    for path in paths:
+        path.write_bytes(b"mp4")
+    # As lerobot-eval writes them: relative to where it ran, in the overall and per-task entries.
+    listed = [f"outputs/x/{path.relative_to(tmp_path)}" for path in paths]
+    info = {"overall": {"pc_success": 50.0, "video_paths": listed}, "per_task": [{"video_paths": listed}]}
+    (eval_dir / "eval_info.json").write_text(json.dumps(info))
+
+    removed = runner.remove_black_videos(eval_dir, rendered=2)
+    assert sorted(removed) == sorted(paths[2:])  # eval_episode_10 and _11 too, not kept as "_1"
+    assert [path.exists() for path in paths] == [True, True] + [False] * 10
+    info = json.loads((eval_dir / "eval_info.json").read_text())
+    assert info["overall"]["video_paths"] == listed[:2] == info["per_task"][0]["video_paths"]
+    assert info["overall"]["pc_success"] == 50.0
+    assert runner.remove_black_videos(eval_dir, rendered=2) == []  # nothing left to remove
+    assert runner.remove_black_videos(tmp_path / "no_videos", rendered=0) == []
+
+
 def test_trainings_from_evaluates_an_earlier_runs_checkpoints_and_writes_nothing_there(tmp_path):
     """--trainings-from: more evaluation episodes without training again; same training budget only."""
     source, run_dir, results_md = tmp_path / "source", tmp_path / "eval50", tmp_path / "RESULTS.md"
@@ -825,6 +858,9 @@ def test_metaworld_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     assert "--env.video_episodes=5 " in main_eval and "--eval.batch_size=2 " in main_eval
     for command in cfm_dir.glob("periodic_*.command.txt"):
         assert "--env.video_episodes=1 " in command.read_text()
+    for info_path in cfm_dir.glob("*/eval_info.json"):  # every video kept is listed, none black
+        listed = json.loads(info_path.read_text())["overall"]["video_paths"]
+        assert listed and all(Path(path).exists() for path in listed), info_path
     assert cfm["main"]["latency_ms"] > 0 and saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
     for rollout in ("random_actions", "expert"):  # no training, no lerobot-eval: their own rollouts
         assert saved[rollout]["0"]["main"]["n_episodes"] == 2
