@@ -82,5 +82,8 @@ class PointNetEncoder(nn.Module):
                 x = norm(x)
             if i < last:
                 x = torch.relu(x)
-        x = x.amax(dim=1)
+        # max, not amax: on a CPU amax's backward (which splits the gradient among tied points)
+        # costs more than the rest of the encoder's; max gives a tie's gradient to one point, and
+        # tied points (duplicates, as in a padded cloud) give the weights the same gradient.
+        x = x.max(dim=1).values
         return self.head(x).reshape(*lead, self.out_dim)

@@ -18,6 +18,27 @@ def test_pointnet_is_permutation_invariant(norm):
     torch.testing.assert_close(encoder(cloud[:, :, perm]), out, atol=1e-6, rtol=1e-5)
 
 
+def test_duplicate_points_change_neither_the_embedding_nor_the_weights_gradient():
+    """FPS pads a small cloud with duplicates: the max-pool sends a tie's gradient to one of them,
+    so the weights learn as from the cloud without the copies."""
+    torch.manual_seed(0)
+    encoder = PointNetEncoder(3, (16, 32), (32, 8), norm="layer")
+    cloud = torch.randn(4, 20, 3)
+    padded = torch.cat([cloud, cloud[:, :7], cloud[:, :7]], dim=1)  # 7 points three times each
+
+    def embedding_and_grads(points: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        encoder.zero_grad()
+        out = encoder(points)
+        out.square().sum().backward()
+        return out.detach(), [p.grad.clone() for p in encoder.parameters()]
+
+    out, grads = embedding_and_grads(padded)
+    want_out, want_grads = embedding_and_grads(cloud)
+    torch.testing.assert_close(out, want_out)
+    for got, want in zip(grads, want_grads, strict=True):
+        torch.testing.assert_close(got, want, atol=1e-6, rtol=1e-5)
+
+
 @pytest.mark.parametrize("horizon", [8, 16, 32])
 def test_unet_keeps_shape_and_uses_condition(horizon):
     torch.manual_seed(0)
