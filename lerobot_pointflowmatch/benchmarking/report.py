@@ -312,7 +312,7 @@ def target_lines(results: dict, tasks: list[str], methods: list[str]) -> list[st
         return []
     at_or_above = sum(o >= p for _, o, p in pairs)
     mean = across_tasks(results, method, tasks, best5_value)
-    short = ", ".join(f"`{t}` {o - p:+.0f}" for t, o, p in pairs if o < p)
+    short = ", ".join(f"`{t}` {o - p:+.1f}" for t, o, p in pairs if o < p)
     target = (
         "the target: at or above on at least 8 of the 12 tasks and on their mean; "
         if list(tasks) == list(BENCHMARK_TASKS)

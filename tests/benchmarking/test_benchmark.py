@@ -788,7 +788,7 @@ def test_the_metaworld_report_measures_the_gap_to_dp3_and_sets_other_budgets_bes
     benchmark.main([*argv, "--compare-with", str(wide_json)])
     markdown = results_md.read_text()
     assert "at or above on 1 of the 2 tasks with a result, its mean 70.0 against DP3's 75.5" in markdown
-    assert "Short by (points): `push-v3` -11." in markdown
+    assert "Short by (points): `push-v3` -11.0." in markdown
     assert "at least 8 of the 12" not in markdown  # the target is the 12 tasks' only
     rows = table_rows(markdown, "`metaworld")
     assert rows[0][:4] == [
