@@ -339,7 +339,7 @@ def eval_command(
         f"--eval.n_episodes={n_episodes}",
         f"--eval.batch_size={batch}",
         "--eval.use_async_envs=false",
-        f"--env.video_episodes={videos // batch}",
+        f"--env.video_episodes={videos_per_env(settings, episodes, videos)}",
         f"--seed={settings['eval_seed']}",
         f"--output_dir={out}",
     ]
@@ -350,11 +350,15 @@ def eval_batch(settings: dict, episodes: int | None = None) -> int:
     return min(settings["eval_batch_size"], episodes or settings["eval_episodes"])
 
 
+def videos_per_env(settings: dict, episodes: int | None, videos: int) -> int:
+    """The episodes each env of a batch renders (``--env.video_episodes``) so that the first
+    ``videos`` of lerobot-eval's are rendered, in whole batches."""
+    return videos // eval_batch(settings, episodes)
+
+
 def rendered_episodes(settings: dict, episodes: int | None, videos: int) -> int:
-    """How many of lerobot-eval's first episodes the envs render (:func:`eval_command`): each env
-    of a batch renders its first ``videos // batch``, so whole batches of them."""
-    batch = eval_batch(settings, episodes)
-    return videos // batch * batch
+    """How many of lerobot-eval's first episodes the envs render (:func:`eval_command`)."""
+    return videos_per_env(settings, episodes, videos) * eval_batch(settings, episodes)
 
 
 def remove_black_videos(eval_dir: Path, rendered: int) -> list[Path]:
