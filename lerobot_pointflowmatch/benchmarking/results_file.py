@@ -9,6 +9,7 @@ Layout::
      "settings", "machine", "invocation", ...}           # the last invocation's (the report's head)
 
     entry = {"train_seconds", "train_command", "train_commit",
+             "train_resumed_at": [step, ...],                   # only a training stopped and resumed
              "main": result, "k": {k: result}, "periodic": {step: result}}
     result = {"success", "n_episodes", "eval_seconds", "command", "latency_ms", ...}
 

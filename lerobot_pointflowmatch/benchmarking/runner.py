@@ -15,6 +15,7 @@ import math
 import os
 import platform
 import shlex
+import shutil
 import statistics
 import subprocess
 import sys
@@ -228,9 +229,11 @@ def train_command(
 ) -> list[str]:
     steps = settings["steps"]
     # With periodic evaluations (DP3's statistic) a PointFlowMatch training keeps a checkpoint
-    # every steps / periodic_evals steps (see periodic_steps); otherwise only the last.
+    # every steps / periodic_evals steps (see periodic_steps); any other every steps /
+    # RESUME_CHECKPOINTS steps, so that one stopped half-way resumes (resume_command), and those
+    # checkpoints are pruned once it finished (prune_checkpoints).
     kept = periodic_steps(settings, method)
-    save_freq = kept[0] if kept else steps
+    save_freq = kept[0] if kept else max(1, steps // RESUME_CHECKPOINTS)
     if method.policy_type == "pointflowmatch":
         policy = [
             "--policy.type=pointflowmatch",
@@ -257,6 +260,38 @@ def train_command(
         *compat.train_cli_flags(),
         f"--output_dir={out}",
     ]
+
+
+# The checkpoints a training without periodic evaluations saves to resume from (train_command).
+RESUME_CHECKPOINTS = 10
+
+
+def resume_command(train_dir: Path, data_dir: Path) -> list[str]:
+    """lerobot-train continuing the training in ``train_dir`` from its ``checkpoints/last``:
+    LeRobot's ``--resume`` reads the training's own config, and restores its weights, optimizer,
+    scheduler, RNG state and (on 0.7) the data order, so the result is the uninterrupted
+    training's. The demos and the output directory are passed again in case they moved."""
+    config = train_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    return [
+        console_script("lerobot-train"),
+        f"--config_path={config}",
+        "--resume=true",
+        f"--dataset.root={data_dir}",
+        f"--output_dir={train_dir}",
+    ]
+
+
+def prune_checkpoints(train_dir: Path, keep: set[int]) -> list[Path]:
+    """Remove the checkpoints of the finished training in ``train_dir`` that were saved only to
+    resume it (steps not in ``keep``; ``last``'s is always kept); returns those removed."""
+    checkpoints = train_dir / "checkpoints"
+    last = (checkpoints / "last").resolve()
+    removed = []
+    for path in sorted(checkpoints.iterdir()) if checkpoints.is_dir() else []:
+        if path.name.isdigit() and int(path.name) not in keep and path.resolve() != last:
+            shutil.rmtree(path)
+            removed.append(path)
+    return removed
 
 
 def periodic_methods(asked: list[str] | None, budget_methods: tuple[str, ...] | None) -> list[str] | None:
@@ -583,6 +618,29 @@ def set_aside_earlier_training(sub: Path) -> None:
 RUNNING_LOCK, RECORDING_LOCK = ".running.lock", ".recording.lock"
 
 
+# In a sub-run directory: the attempts of a training that was stopped and resumed.
+RESUMES_FILE = "train.resumes.json"
+
+
+def training_resumes(trained: Path) -> list[dict]:
+    """The resumes of the training in ``trained`` (a sub-run directory), oldest first: each
+    ``{"from_step", "seconds_before" (the stopped attempt's, to its last checkpoint), "commit"}``."""
+    path = trained / RESUMES_FILE
+    return json.loads(path.read_text()) if path.exists() else []
+
+
+def resumed_training(trained: Path, resumes: list[dict]) -> tuple[float, str, str]:
+    """(seconds, command, commit) of a training finished by resuming: its attempts' seconds
+    summed, its first command (the resumes only continue it), the commits of its attempts joined
+    by '+' (one where all are the same)."""
+    last_log = trained / f"train_resumed_{resumes[-1]['from_step']:06d}.log"
+    seconds_file = last_log.with_name(f"{last_log.stem}.seconds")
+    last = float(seconds_file.read_text()) if seconds_file.exists() else math.nan
+    seconds = sum(r["seconds_before"] for r in resumes) + last
+    commits = [previous_commit(trained / "train.log"), *(r["commit"] for r in resumes)]
+    return seconds, previous_command(trained / "train.log") or "", "+".join(dict.fromkeys(commits))
+
+
 def move_aside(path: Path) -> None:
     """An unfinished sub-run: keep it, under another name, for inspection."""
     target = path.with_name(f"{path.name}.incomplete-{datetime.now():%Y%m%d-%H%M%S}")
@@ -593,12 +651,13 @@ def move_aside(path: Path) -> None:
 def run_logged(command: list[str], log: Path, settings: dict, show) -> float:
     """Run a CLI (output to ``log``), note its command; returns its seconds."""
     (log.parent / f"{log.stem}.command.txt").write_text(shown(command) + "\n")
+    # Runs of one --output-dir may span code changes (--resume): the report lists the commits.
+    # Written first, so that a run stopped half-way (a training resumed later) names its code too.
+    (log.parent / f"{log.stem}.commit").write_text(f"{code_commit() or 'unknown'}\n")
     start = time.perf_counter()
     run_streaming(command, log, cli_env(settings["threads"]), show)
     seconds = time.perf_counter() - start
     (log.parent / f"{log.stem}.seconds").write_text(f"{seconds:.1f}\n")
-    # Runs of one --output-dir may span code changes (--resume): the report lists the commits.
-    (log.parent / f"{log.stem}.commit").write_text(f"{code_commit() or 'unknown'}\n")
     return seconds
 
 
@@ -830,7 +889,14 @@ class Benchmark:
         checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
         steps = settings["steps"]
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
+        command = train_command(settings, method, task, seed, data_dir, train_dir)
         finished = trained_to(train_dir, steps)
+        # A training of this very command stopped half-way continues from its last checkpoint.
+        resumable = (
+            not finished
+            and trained_step(train_dir) is not None
+            and previous_command(trained / "train.log") == shown(command)
+        )
         if not finished and not self.report_only and not elsewhere:
             if entry:
                 # Results of a checkpoint that is gone or cut short: the new training's stand
@@ -843,25 +909,39 @@ class Benchmark:
                 entry.clear()
                 self.save()  # now: a run stopped during the new training must not replace them again
                 step(f"{where}: the results of a checkpoint gone or cut short are kept under 'replaced'")
-            set_aside_earlier_training(trained)
+            if not resumable:
+                set_aside_earlier_training(trained)
+        log = trained / "train.log"
         if finished:
             doing = "re-using the checkpoint"
         elif elsewhere:
             self.missing.append(str(train_dir))
             step(f"{where}: not trained in --trainings-from {self.trainings_dir}; skipped")
             return
+        elif self.report_only:
+            doing = "not trained (--report-only)"
+        elif resumable:
+            stopped_at = trained_step(train_dir)
+            doing = f"resuming the training stopped at step {stopped_at}"
+            command, log = self.prepare_resume(trained, train_dir, stopped_at, data_dir)
         else:
-            doing = "not trained (--report-only)" if self.report_only else "training"
-        step(
-            f"{where}: {doing} ({settings['steps']} steps, batch {settings['batch_size']}; "
-            f"log {trained / 'train.log'})"
-        )
+            doing = "training"
+        step(f"{where}: {doing} ({settings['steps']} steps, batch {settings['batch_size']}; log {log})")
         recording = self.recordings[task]
-        command = train_command(settings, method, task, seed, data_dir, train_dir)
-        made = self.cli(command, trained / "train.log", train_progress, lambda: trained_to(train_dir, steps))
+        made = self.cli(command, log, train_progress, lambda: trained_to(train_dir, steps))
         if made is None:
             return
         entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
+        resumes = training_resumes(trained)
+        if resumes:  # the whole training's: its first command, its attempts' commits and seconds
+            entry["train_seconds"], entry["train_command"], entry["train_commit"] = resumed_training(
+                trained, resumes
+            )
+            entry["train_resumed_at"] = [r["from_step"] for r in resumes]
+        if not self.report_only and not elsewhere:
+            keep = {*periodic_steps(settings, method), steps}
+            for path in prune_checkpoints(train_dir, keep):
+                step(f"    removed {path} (saved only to resume the training)")
         for k in [None] + (settings["ks"] if method.k_sweep else []):
             result = self.evaluate(where, sub, method, recording, checkpoint, k)
             if result is None:
@@ -881,6 +961,28 @@ class Benchmark:
             if result is not None:
                 entry.setdefault("periodic", {})[str(at)] = result
                 self.save()
+
+    def prepare_resume(
+        self, trained: Path, train_dir: Path, stopped_at: int, data_dir: Path
+    ) -> tuple[list[str], Path]:
+        """Note the stopped attempt in ``trained``'s :data:`RESUMES_FILE` (its step, seconds and
+        this code's commit); the resume command and its log."""
+        resumes = training_resumes(trained)
+        attempt_log = trained / (
+            f"train_resumed_{resumes[-1]['from_step']:06d}.log" if resumes else "train.log"
+        )
+        started = attempt_log.with_name(f"{attempt_log.stem}.command.txt").stat().st_mtime
+        saved = (train_dir / "checkpoints" / "last" / "training_state" / "training_step.json").stat().st_mtime
+        # The stopped attempt's time up to its last checkpoint (0: it saved none of its own).
+        resumes.append(
+            {
+                "from_step": stopped_at,
+                "seconds_before": max(0.0, saved - started),
+                "commit": code_commit() or "unknown",
+            }
+        )
+        (trained / RESUMES_FILE).write_text(json.dumps(resumes, indent=1) + "\n")
+        return resume_command(train_dir, data_dir), trained / f"train_resumed_{stopped_at:06d}.log"
 
     def evaluate(
         self,

@@ -445,6 +445,103 @@ def test_a_training_cut_short_is_trained_again_not_evaluated(tmp_path):
     assert runner.trained_to(train, 1000)
 
 
+def test_every_training_keeps_checkpoints_to_resume_from_and_prunes_them_once_finished(tmp_path):
+    """A training without periodic evaluations saves RESUME_CHECKPOINTS checkpoints to resume
+    from (one with them, those); once finished, only the periodic evaluations' and the last are
+    kept."""
+    parse = benchmark.build_parser().parse_args
+    panda = runner.resolve_settings(parse(["--budget", "cpu_long"]))  # no periodic evaluations
+    metaworld = runner.resolve_settings(parse(["--suite", "metaworld"]))  # 10, every 300 of 3000 steps
+    cfm, images = benchmark_budgets.METHODS["pfm_cfm"], benchmark_budgets.METHODS["diffusion_images"]
+    data, out = tmp_path / "data", tmp_path / "train"
+
+    def save_freq(settings, method) -> int:
+        (flag,) = [f for f in runner.train_command(settings, method, "t", 0, data, out) if "save_freq" in f]
+        return int(flag.split("=")[1])
+
+    assert save_freq(panda, cfm) == save_freq(panda, images) == panda["steps"] // runner.RESUME_CHECKPOINTS
+    assert save_freq(metaworld, cfm) == save_freq(metaworld, images) == 300
+
+    for step in (100, 200, 300):
+        (out / "checkpoints" / f"{step:06d}" / "pretrained_model").mkdir(parents=True)
+    (out / "checkpoints" / "last").symlink_to("000300")
+    removed = runner.prune_checkpoints(out, keep={100})
+    assert [p.name for p in removed] == ["000200"]
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["000100", "000300", "last"]
+
+
+@pytest.mark.slow
+def test_a_stopped_training_resumes_from_its_last_checkpoint_to_the_uninterrupted_weights(tmp_path):
+    """pfm-benchmark stopped (killed) during a training: --resume continues it from its last
+    checkpoint with LeRobot's --resume instead of training again; on LeRobot 0.7, whose resume
+    restores the data order too, the weights are those of the same training never stopped."""
+    import shlex
+    import signal
+    import time
+
+    import torch
+    from safetensors.torch import load_file
+
+    steps = 20  # a checkpoint every 2 steps (RESUME_CHECKPOINTS)
+    runs = tmp_path / "runs"
+    argv = [
+        "--budget",
+        "ci",
+        "--methods",
+        "pfm_cfm",
+        "--ks",
+        "--steps",
+        str(steps),
+        "--output-dir",
+        str(runs),
+    ]
+    argv += ["--results", str(tmp_path / "RESULTS.md")]
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
+    sub = runs / "close_door" / "pfm_cfm" / "seed0"
+    train = sub / "train"
+    first = subprocess.Popen(
+        [console_script("pfm-benchmark"), *argv],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # so that the kill stops lerobot-train too
+    )
+    deadline = time.monotonic() + 600
+    while (runner.trained_step(train) or 0) < 2 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(first.pid, signal.SIGKILL)
+    first.wait()
+    stopped_at = runner.trained_step(train)
+    assert stopped_at is not None and 2 <= stopped_at < steps, stopped_at
+
+    run_benchmark(tmp_path, [*argv, "--resume"])
+    assert runner.trained_to(train, steps) and not list(sub.glob("earlier-*"))  # not trained again
+    entry = json.loads((runs / "results.json").read_text())["runs"]["close_door"]["pfm_cfm"]["0"]
+    assert entry["train_resumed_at"] == [stopped_at] and entry["main"]["n_episodes"] == 2
+    assert entry["train_command"] == (sub / "train.command.txt").read_text().strip()
+    assert "--resume=true" in (sub / f"train_resumed_{stopped_at:06d}.command.txt").read_text()
+    assert entry["train_seconds"] > 0 and entry["train_commit"] == (runner.code_commit() or "unknown")
+    # Only the last checkpoint is kept (no periodic evaluations on this budget).
+    assert sorted(p.name for p in (train / "checkpoints").iterdir()) == [f"{steps:06d}", "last"]
+
+    # The same command never stopped.
+    again = tmp_path / "uninterrupted"
+    original = shlex.split(entry["train_command"])
+    original = [console_script(original[0]), *(a for a in original[1:] if not a.startswith("--output_dir="))]
+    subprocess.run(
+        [*original, f"--output_dir={again}"], cwd=tmp_path, env=env, check=True, capture_output=True
+    )
+    weights = [
+        load_file(run / "checkpoints" / "last" / "pretrained_model" / "model.safetensors")
+        for run in (train, again)
+    ]
+    assert weights[0].keys() == weights[1].keys()
+    if compat.LINE == "0.7":
+        for name in weights[0]:
+            assert torch.equal(weights[0][name], weights[1][name]), name
+
+
 def test_a_recording_cut_short_is_recorded_again_not_trained_on(tmp_path):
     """LeRobot writes a dataset's meta/info.json when it creates it and the episodes' metadata only
     when it finalizes: a pfm-record stopped mid-way leaves the first without the second (seen: a
@@ -732,7 +829,9 @@ def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
     assert runner.periodic_steps(settings, cfm) == [250, 500, 750, 1000]
     assert runner.periodic_steps(settings, diffusion) == []  # DP3's statistic is for PointFlowMatch
     assert "--save_freq=250" in runner.train_command(settings, cfm, "t", 0, Path("d"), Path("o"))
-    assert "--save_freq=1000" in runner.train_command(settings, diffusion, "t", 0, Path("d"), Path("o"))
+    assert "--save_freq=100" in runner.train_command(
+        settings, diffusion, "t", 0, Path("d"), Path("o")
+    )  # to resume
     # The methods study compares final checkpoints: periodic evaluations for CFM's trainings only.
     study = runner.resolve_settings(
         benchmark.build_parser().parse_args(["--suite", "metaworld", "--budget", "methods"])
@@ -742,7 +841,7 @@ def test_dp3s_statistic_is_the_mean_of_the_five_best_periodic_evaluations():
         runner.periodic_steps(study, cfm) == list(range(300, 3001, 300))
         and runner.periodic_steps(study, ddim) == []
     )
-    assert "--save_freq=3000" in runner.train_command(study, ddim, "t", 0, Path("d"), Path("o"))
+    assert "--save_freq=300" in runner.train_command(study, ddim, "t", 0, Path("d"), Path("o"))  # to resume
     asked = benchmark.build_parser().parse_args(["--suite", "metaworld", "--periodic-methods", "pfm_ddim"])
     assert runner.periodic_steps(runner.resolve_settings(asked), ddim) != []
     assert runner.periodic_steps(runner.resolve_settings(asked), cfm) == []
