@@ -938,7 +938,7 @@ class Benchmark:
                 trained, resumes
             )
             entry["train_resumed_at"] = [r["from_step"] for r in resumes]
-        if not self.report_only and not elsewhere:
+        if not finished and not self.report_only:  # trained here, now: never a re-used training's
             keep = {*periodic_steps(settings, method), steps}
             for path in prune_checkpoints(train_dir, keep):
                 step(f"    removed {path} (saved only to resume the training)")
