@@ -320,8 +320,8 @@ BUDGETS["metaworld"] = replace(
 )
 # The methods study (issue: DDIM, the image baseline and every parametrization on at least 4
 # tasks, k swept for each): the table's trainings on one task of each difficulty group from easy
-# to hard, into the table's --output-dir (--resume), whose CFM trainings it re-uses; the report
-# (docs/RESULTS_metaworld.md) then has a table of its own for them.
+# to hard, into the table's --output-dir (--resume), whose CFM trainings it re-uses; its report
+# is docs/RESULTS_metaworld_methods.md (default_results).
 BUDGETS["metaworld_methods"] = replace(
     BUDGETS["metaworld"],
     description="the metaworld budget for every method and parametrization on drawer-open (easy), "
@@ -378,6 +378,12 @@ BUDGETS["metaworld_paper"] = replace(
 )
 DEFAULT_BUDGET = {"panda": "cpu_long", "metaworld": "metaworld"}
 DEFAULT_RESULTS = {"panda": "docs/RESULTS.md", "metaworld": "docs/RESULTS_metaworld.md"}
+
+
+def default_results(suite: str, budget: str) -> str:
+    """The report a run of ``budget`` writes without ``--results``: the suite's report for its
+    default budget, ``docs/RESULTS_<budget>.md`` for any other (never over the suite's report)."""
+    return DEFAULT_RESULTS[suite] if budget == DEFAULT_BUDGET[suite] else f"docs/RESULTS_{budget}.md"
 
 
 def budget_name(suite: str, name: str | None) -> str:

@@ -15,11 +15,12 @@ budgets in ``budgets.py``, the report in ``report.py``.
     pfm-benchmark --budget ci                      # a smoke run (minutes)
     pfm-benchmark --suite metaworld                # docs/RESULTS_metaworld.md: DP3's 12 tasks, a night
     pfm-benchmark --suite metaworld --budget ci    # its smoke run
-    pfm-benchmark --budget cpu --results docs/RESULTS_cpu.md   # a smaller budget: a few hours
+    pfm-benchmark --budget cpu                     # docs/RESULTS_cpu.md (a budget's own report): hours
     pfm-benchmark --resume --output-dir outputs/benchmark/<time>   # continue an interrupted run
 
 Finished sub-runs (a checkpoint, an ``eval_info.json``, a latency file) are re-used when a
-run is continued with ``--resume``; unfinished ones are moved aside, never deleted. The record
+run is continued with ``--resume``; a training stopped half-way resumes from its last
+checkpoint, other unfinished sub-runs are moved aside, never deleted. The record
 of the runs (``results.json``, :mod:`lerobot_pointflowmatch.benchmarking.results_file`; a second copy
 with ``--results-json``) is enough: every sub-run it holds complete is re-used without its files.
 """
@@ -33,7 +34,13 @@ from datetime import datetime
 from pathlib import Path
 
 from lerobot_pointflowmatch.benchmarking import results_file
-from lerobot_pointflowmatch.benchmarking.budgets import BUDGETS, DEFAULT_BUDGET, DEFAULT_RESULTS, METHODS
+from lerobot_pointflowmatch.benchmarking.budgets import (
+    BUDGETS,
+    DEFAULT_BUDGET,
+    DEFAULT_RESULTS,
+    METHODS,
+    default_results,
+)
 from lerobot_pointflowmatch.benchmarking.report import write_report
 from lerobot_pointflowmatch.benchmarking.runner import (
     FINGERPRINT,
@@ -124,9 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--results",
         type=Path,
         default=None,
-        help="the report to write (default "
+        help="the report to write (default: for the suite's default budget "
         + ", ".join(f"{suite} {path}" for suite, path in DEFAULT_RESULTS.items())
-        + ")",
+        + "; for another budget docs/RESULTS_<budget>.md, e.g. docs/RESULTS_metaworld_methods.md)",
     )
     parser.add_argument(
         "--resume", action="store_true", help="continue an existing --output-dir, re-using finished runs"
@@ -201,7 +208,7 @@ def main(argv: list[str] | None = None) -> None:
         settings = resolve_settings(args)
     except ValueError as error:  # a budget or task the suite does not have, named
         parser.error(str(error))
-    args.results = args.results or Path(DEFAULT_RESULTS[args.suite])
+    args.results = args.results or Path(default_results(args.suite, settings["budget"]))
     run_dir = args.output_dir or Path("outputs/benchmark") / datetime.now().strftime("%Y%m%d-%H%M%S")
     if args.report_only and not (args.resume and (args.output_dir or args.results_json)):
         raise SystemExit(

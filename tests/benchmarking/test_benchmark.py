@@ -779,6 +779,22 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     metaworld = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "ci"]))
     assert (metaworld["suite"], metaworld["budget"]) == ("metaworld", "metaworld_ci")
     assert metaworld["tasks"] == ["drawer-open-v3"] and metaworld["image_camera"] == "corner2"
+    # Without --results only the suite's default budget writes the suite's report.
+    reports = {
+        (suite, name): benchmark_budgets.default_results(suite, name)
+        for suite, name in [
+            ("panda", "cpu_long"),
+            ("panda", "ci"),
+            ("metaworld", "metaworld"),
+            ("metaworld", "metaworld_methods"),
+        ]
+    }
+    assert reports == {
+        ("panda", "cpu_long"): "docs/RESULTS.md",
+        ("panda", "ci"): "docs/RESULTS_ci.md",
+        ("metaworld", "metaworld"): "docs/RESULTS_metaworld.md",
+        ("metaworld", "metaworld_methods"): "docs/RESULTS_metaworld_methods.md",
+    }
     assert runner.resolve_settings(parse(["--suite", "metaworld", "--tasks", "push"]))["tasks"] == ["push-v3"]
     # Meta-World's 4-D actions have no rotation: CFM on SO(3) is left out, or refused by name.
     every = runner.resolve_settings(parse(["--suite", "metaworld", "--budget", "ci"]))["methods"]
