@@ -30,8 +30,10 @@ def step(message: str) -> None:
 def cli_env(threads: int) -> dict[str, str]:
     """The environment of the LeRobot CLIs we run: offline, unbuffered, ``threads`` torch threads."""
     # Faster chunk queries, same samples (data/column_queries.py); PFM_FAST_DATASET=0 turns it off.
+    # Mesa's llvmpipe rasterizing in the calling thread: the same depths, 1.3 to 1.6x faster
+    # renders on a busy CPU (benchmarks/bench_render_threads.py); a user's setting wins.
     return (
-        {"PFM_FAST_DATASET": "1"}
+        {"PFM_FAST_DATASET": "1", "LP_NUM_THREADS": "0"}
         | dict(os.environ)
         | {
             "HF_HUB_OFFLINE": "1",

@@ -59,3 +59,13 @@ def test_quickstart_end_to_end_tiny(tmp_path, capsys):
     assert (model / "model.safetensors").exists()
     assert json.loads((model / "config.json").read_text())["horizon"] == 8
     assert list((run / "eval" / "videos").rglob("*.mp4"))
+
+
+def test_the_clis_we_run_render_in_one_thread_unless_the_user_says(monkeypatch):
+    from lerobot_pointflowmatch.cli import cli_env
+
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    env = cli_env(1)
+    assert env["LP_NUM_THREADS"] == "0" and env["OMP_NUM_THREADS"] == "1"
+    monkeypatch.setenv("LP_NUM_THREADS", "4")
+    assert cli_env(1)["LP_NUM_THREADS"] == "4"
