@@ -578,11 +578,15 @@ def rollout_success(settings: dict, recording: dict, data_dir: Path, seed: int, 
 
 
 # ----------------------------------------------------------------------------- runs
+def last_step_file(train_dir: Path) -> Path:
+    """The file in which LeRobot notes the step of ``train_dir``'s checkpoint ``last``."""
+    return train_dir / "checkpoints" / "last" / "training_state" / "training_step.json"
+
+
 def trained_step(train_dir: Path) -> int | None:
     """The step of the loadable checkpoint ``checkpoints/last`` of ``train_dir`` (a
     ``lerobot-train --output_dir``), None without one."""
-    last = train_dir / "checkpoints" / "last"
-    state = last / "training_state" / "training_step.json"
+    last, state = train_dir / "checkpoints" / "last", last_step_file(train_dir)
     if not (last / "pretrained_model" / "train_config.json").exists() or not state.exists():
         return None
     return int(json.loads(state.read_text())["step"])
@@ -622,6 +626,11 @@ RUNNING_LOCK, RECORDING_LOCK = ".running.lock", ".recording.lock"
 RESUMES_FILE = "train.resumes.json"
 
 
+def resume_log(trained: Path, from_step: int) -> Path:
+    """The log of the attempt resuming ``trained``'s training from ``from_step``."""
+    return trained / f"train_resumed_{from_step:06d}.log"
+
+
 def training_resumes(trained: Path) -> list[dict]:
     """The resumes of the training in ``trained`` (a sub-run directory), oldest first: each
     ``{"from_step", "seconds_before" (the stopped attempt's, to its last checkpoint), "commit"}``."""
@@ -633,10 +642,9 @@ def resumed_training(trained: Path, resumes: list[dict]) -> tuple[float, str, st
     """(seconds, command, commit) of a training finished by resuming: its attempts' seconds
     summed, its first command (the resumes only continue it), the commits of its attempts joined
     by '+' (one where all are the same)."""
-    last_log = trained / f"train_resumed_{resumes[-1]['from_step']:06d}.log"
-    seconds_file = last_log.with_name(f"{last_log.stem}.seconds")
-    last = float(seconds_file.read_text()) if seconds_file.exists() else math.nan
-    seconds = sum(r["seconds_before"] for r in resumes) + last
+    seconds = sum(r["seconds_before"] for r in resumes) + previous_seconds(
+        resume_log(trained, resumes[-1]["from_step"])
+    )
     commits = [previous_commit(trained / "train.log"), *(r["commit"] for r in resumes)]
     return seconds, previous_command(trained / "train.log") or "", "+".join(dict.fromkeys(commits))
 
@@ -664,6 +672,11 @@ def run_logged(command: list[str], log: Path, settings: dict, show) -> float:
 def previous_command(log: Path) -> str | None:
     path = log.parent / f"{log.stem}.command.txt"
     return path.read_text().strip() if path.exists() else None
+
+
+def previous_seconds(log: Path) -> float:
+    path = log.parent / f"{log.stem}.seconds"
+    return float(path.read_text()) if path.exists() else math.nan
 
 
 def previous_commit(log: Path) -> str:
@@ -752,9 +765,8 @@ class Benchmark:
         """Run unless ``done()`` (then re-use what is there): its (seconds, command, commit),
         ``None`` when it failed or was not run (``report_only``)."""
         if done():
-            seconds = log.parent / f"{log.stem}.seconds"
             return (
-                float(seconds.read_text()) if seconds.exists() else math.nan,
+                previous_seconds(log),
                 previous_command(log) or shown(command),
                 previous_commit(log),
             )
@@ -890,19 +902,16 @@ class Benchmark:
         steps = settings["steps"]
         elsewhere = self.trainings_elsewhere  # --trainings-from: never train or move anything there
         command = train_command(settings, method, task, seed, data_dir, train_dir)
+        log = trained / "train.log"
+        stopped_at = trained_step(train_dir)
         finished = trained_to(train_dir, steps)
         # A training of this very command stopped half-way continues from its last checkpoint.
-        resumable = (
-            not finished
-            and trained_step(train_dir) is not None
-            and previous_command(trained / "train.log") == shown(command)
-        )
+        resumable = not finished and stopped_at is not None and previous_command(log) == shown(command)
         if not finished and not self.report_only and not elsewhere:
             if entry:
                 # Results of a checkpoint that is gone or cut short: the new training's stand
                 # alone; these are kept.
                 old = {"task": task, "method": method.name, "seed": str(seed), "entry": dict(entry)}
-                stopped_at = trained_step(train_dir)
                 if stopped_at is not None:
                     old["why"] = f"they came from a training stopped at step {stopped_at} of {steps}"
                 self.results.setdefault("replaced", []).append(old)
@@ -911,7 +920,6 @@ class Benchmark:
                 step(f"{where}: the results of a checkpoint gone or cut short are kept under 'replaced'")
             if not resumable:
                 set_aside_earlier_training(trained)
-        log = trained / "train.log"
         if finished:
             doing = "re-using the checkpoint"
         elif elsewhere:
@@ -921,7 +929,6 @@ class Benchmark:
         elif self.report_only:
             doing = "not trained (--report-only)"
         elif resumable:
-            stopped_at = trained_step(train_dir)
             doing = f"resuming the training stopped at step {stopped_at}"
             command, log = self.prepare_resume(trained, train_dir, stopped_at, data_dir)
         else:
@@ -931,14 +938,12 @@ class Benchmark:
         made = self.cli(command, log, train_progress, lambda: trained_to(train_dir, steps))
         if made is None:
             return
-        entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
         resumes = training_resumes(trained)
         if resumes:  # the whole training's: its first command, its attempts' commits and seconds
-            entry["train_seconds"], entry["train_command"], entry["train_commit"] = resumed_training(
-                trained, resumes
-            )
+            made = resumed_training(trained, resumes)
             entry["train_resumed_at"] = [r["from_step"] for r in resumes]
-        if not finished and not self.report_only:  # trained here, now: never a re-used training's
+        entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
+        if not finished:  # trained here, now (else cli returned None): never a re-used training's
             keep = {*periodic_steps(settings, method), steps}
             for path in prune_checkpoints(train_dir, keep):
                 step(f"    removed {path} (saved only to resume the training)")
@@ -968,11 +973,9 @@ class Benchmark:
         """Note the stopped attempt in ``trained``'s :data:`RESUMES_FILE` (its step, seconds and
         this code's commit); the resume command and its log."""
         resumes = training_resumes(trained)
-        attempt_log = trained / (
-            f"train_resumed_{resumes[-1]['from_step']:06d}.log" if resumes else "train.log"
-        )
+        attempt_log = resume_log(trained, resumes[-1]["from_step"]) if resumes else trained / "train.log"
         started = attempt_log.with_name(f"{attempt_log.stem}.command.txt").stat().st_mtime
-        saved = (train_dir / "checkpoints" / "last" / "training_state" / "training_step.json").stat().st_mtime
+        saved = last_step_file(train_dir).stat().st_mtime
         # The stopped attempt's time up to its last checkpoint (0: it saved none of its own).
         resumes.append(
             {
@@ -982,7 +985,7 @@ class Benchmark:
             }
         )
         (trained / RESUMES_FILE).write_text(json.dumps(resumes, indent=1) + "\n")
-        return resume_command(train_dir, data_dir), trained / f"train_resumed_{stopped_at:06d}.log"
+        return resume_command(train_dir, data_dir), resume_log(trained, stopped_at)
 
     def evaluate(
         self,
