@@ -271,6 +271,27 @@ def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
     ]
 
 
+def k_per_task_lines(results: dict, tasks: list[str], methods: list[str], ks: list[int]) -> list[str]:
+    """Per task and k-swept method: success (%) at each k, mean ± std over the seeds that ran it,
+    beside the preset k's; the rows with no k evaluated are left out (a partial study shows
+    what it has; the means above need every task)."""
+    lines = [
+        "| task | method | " + " | ".join(f"k = {k}" for k in ks) + " | preset k | seeds |",
+        "|---|---|" + "---:|" * (len(ks) + 2),
+    ]
+    for t in tasks:
+        for m in methods:
+            entries = list(results["runs"].get(t, {}).get(m, {}).values())
+            at_k = [mean_std([k_value(e, k, "success") for e in entries]) for k in ks]
+            if not any(at_k):
+                continue
+            preset = mean_std([main_value(e) for e in entries])
+            seeds = sum(1 for e in entries if e.get("k"))
+            row = [cell(c) for c in (*at_k, preset)]
+            lines.append(f"| `{t}` | {short_label(m)} | " + " | ".join(row) + f" | {seeds} |")
+    return lines if len(lines) > 2 else []
+
+
 def table_methods(results: dict, tasks: list[str]) -> list[str]:
     """The settings' methods, then any other method with runs on these tasks (a run directory
     can hold more than one invocation's: Meta-World's methods study adds methods on 4 tasks)."""
@@ -567,6 +588,19 @@ def render_markdown(
             f"![success and latency against k]({png_names[1]})",
             "",
         ]
+        per_task = k_per_task_lines(results, tasks, k_methods, ks)
+        if per_task:
+            lines += [
+                "<details><summary>Success (%) against k per task</summary>",
+                "",
+                "Mean ± std over the seeds with a k sweep (`seeds`), each task on its own, so a partial "
+                "study shows what ran; the preset k's column is over every seed with a final result.",
+                "",
+                *per_task,
+                "",
+                "</details>",
+                "",
+            ]
     lines += claims_section(results, compared, ks)
     lines += ["## Per run", "", "<details><summary>Every evaluation</summary>", ""]
     lines += [

@@ -162,6 +162,33 @@ def test_methods_run_on_some_tasks_get_a_table_of_their_own(tmp_path):
     assert "## Every method on the same" not in benchmark_report.render_markdown(fake_results())
 
 
+def test_a_partial_study_shows_each_tasks_k_sweep_where_the_means_cannot():
+    """No task has every method (DDIM / noise ran on open_box only, CFM / velocity on close_door
+    only): the k table's means need every task and stay empty, the per-task table shows each
+    sweep that ran, and leaves out what did not."""
+    results = fake_results()
+    results["runs"]["close_door"].pop("pfm_ddim")
+    results["runs"]["open_box"].pop("pfm_cfm_velocity")
+    del results["runs"]["open_box"]["pfm_ddim"]["1"]["k"]  # seed 1 of DDIM: no k sweep
+    markdown = benchmark_report.render_markdown(results)
+    assert table_rows(markdown, "DDIM / noise success (%), ours")[0][1:] == ["–", "–", "–"]
+    assert "Success (%) against k per task" in markdown
+    (header,) = table_rows(markdown, "task | method | k = 1")
+    assert header == ["task", "method", "k = 1", "k = 2", "k = 4", "preset k", "seeds"]
+    rows = {tuple(r[:2]): r[2:] for r in table_rows(markdown, "`")}
+    assert rows[("`close_door`", "CFM / velocity")] == [
+        "10.0 ± 0.0",
+        "20.0 ± 0.0",
+        "40.0 ± 0.0",
+        "20.0 ± 14.1",
+        "2",
+    ]
+    # open_box: seeds 0 and 1 give 20 and 40 at the preset k; only seed 0 swept k.
+    assert rows[("`open_box`", "DDIM / noise")] == ["10.0", "20.0", "40.0", "30.0 ± 14.1", "1"]
+    assert ("`close_door`", "DDIM / noise") not in rows and ("`open_box`", "CFM / velocity") not in rows
+    assert not benchmark_report.k_per_task_lines(results, TASKS, ["pfm_ddim"], [8])  # no k = 8 ran
+
+
 def test_cpu_long_budget_is_the_main_jobs():
     """cpu_long trains and evaluates every method as the README's main job trains and evaluates
     PointFlowMatch (where it reaches 98 %), over 3 seeds, and otherwise matches the cpu preset."""
