@@ -9,9 +9,9 @@ the recorded one. Any LeRobot policy: PointFlowMatch, LeRobot's ``diffusion``, .
 CHECKPOINT is a ``pretrained_model`` folder (or a training's output dir, whose
 ``checkpoints/last/pretrained_model`` is taken). The table gives, per action dimension, the mean
 absolute error in units of that dimension's standard deviation over the episodes (0: the demos
-reproduced; about 0.8 for the mean action, constant, on Gaussian-like actions). The policies sample (seeded by
-``--seed``), so a multimodal demo keeps the error above 0 even when fit. Latency is
-``bench_policy.py``'s and the benchmark's job, not this one's.
+reproduced; about 0.8 for the mean action, constant, on Gaussian-like actions). The policies
+sample (seeded by ``--seed``), so a multimodal demo keeps the error above 0 even when fit.
+Latency is ``bench_policy.py``'s and the benchmark's job, not this one's.
 
 Why: a policy that fails every closed-loop episode is either under-fit (it does not reproduce
 its training data) or fits but drifts off the demos' states; this tells the two apart. Measured
@@ -43,23 +43,14 @@ def demo_fit(checkpoint: Path, dataset, episodes: list[int], seed: int) -> list[
     """Mean |action error| / action std per dimension of one checkpoint over ``episodes``."""
     import numpy as np
     import torch
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the envs)
+    from lerobot_pointflowmatch.benchmarking.runner import load_policy
 
     torch.manual_seed(seed)
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    config.pretrained_path = checkpoint
-    config.device = "cpu"
-    policy = make_policy(config, ds_meta=dataset.meta).eval()
-    preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(checkpoint))
+    policy, preprocessor, postprocessor = load_policy(checkpoint, "cpu")
     bounds = dataset.meta.episodes
     errors, actions = [], []
     for episode in episodes:
-        count = len(bounds["dataset_from_index"])
-        if not 0 <= episode < count:
-            raise SystemExit(f"episode {episode}: the dataset has {count} episodes")
         policy.reset()
         for index in range(bounds["dataset_from_index"][episode], bounds["dataset_to_index"][episode]):
             frame = dataset[index]
@@ -87,6 +78,9 @@ def main() -> None:
     if not (root / "meta" / "info.json").is_file():
         raise SystemExit(f"{root}: not a LeRobotDataset (no meta/info.json)")
     dataset = LeRobotDataset(f"local/{root.name}", root=root)
+    count = dataset.meta.total_episodes
+    if not all(0 <= episode < count for episode in args.episodes):
+        raise SystemExit(f"--episodes {args.episodes}: the dataset has episodes 0 to {count - 1}")
     rows = [
         (path, demo_fit(pretrained_dir(path), dataset, args.episodes, args.seed)) for path in args.checkpoints
     ]

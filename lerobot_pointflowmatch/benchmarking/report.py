@@ -285,7 +285,7 @@ def k_per_task_lines(results: dict, tasks: list[str], methods: list[str], ks: li
             at_k = [mean_std([k_value(e, k, "success") for e in entries]) for k in ks]
             if not any(at_k):
                 continue
-            preset = mean_std([main_value(e) for e in entries])
+            preset = success_stats(results, t, m)
             seeds = sum(1 for e in entries if e.get("k"))
             row = [cell(c) for c in (*at_k, preset)]
             lines.append(f"| `{t}` | {short_label(m)} | " + " | ".join(row) + f" | {seeds} |")

@@ -438,6 +438,27 @@ def shown(command: list[str]) -> str:
 
 
 # ----------------------------------------------------------------------------- latency
+def load_policy(checkpoint: Path, device: str, num_inference_steps: int | None = None):
+    """(policy in eval mode, pre-processor, post-processor) of a saved ``pretrained_model``
+    folder of any LeRobot policy, on ``device``, at ``num_inference_steps`` if given."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the envs)
+
+    config = PreTrainedConfig.from_pretrained(checkpoint)
+    config.device = device
+    if num_inference_steps is not None:
+        config.num_inference_steps = num_inference_steps
+    policy = get_policy_class(config.type).from_pretrained(checkpoint, config=config).eval()
+    pre, post = make_pre_post_processors(
+        config,
+        pretrained_path=str(checkpoint),
+        preprocessor_overrides={"device_processor": {"device": device}},
+    )
+    return policy, pre, post
+
+
 def measure_latency(
     checkpoint: Path, settings: dict, recording: dict, images: bool, k: int | None, repeats: int
 ) -> dict:
@@ -450,25 +471,12 @@ def measure_latency(
     """
     import numpy as np
     import torch
-    from lerobot.configs.policies import PreTrainedConfig
     from lerobot.envs.utils import preprocess_observation
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-
-    import lerobot_pointflowmatch  # noqa: F401  (registers the policy and the env)
 
     threads = torch.get_num_threads()
     torch.set_num_threads(settings["threads"])
     try:
-        config = PreTrainedConfig.from_pretrained(checkpoint)
-        config.device = settings["device"]
-        if k is not None:
-            config.num_inference_steps = k
-        policy = get_policy_class(config.type).from_pretrained(checkpoint, config=config).eval()
-        pre, post = make_pre_post_processors(
-            config,
-            pretrained_path=str(checkpoint),
-            preprocessor_overrides={"device_processor": {"device": settings["device"]}},
-        )
+        policy, pre, post = load_policy(checkpoint, settings["device"], k)
         env = get_suite(recording.get("suite", "panda")).make_env(**evaluation_env(recording, images))
         try:
             obs, _ = env.reset(seed=settings["eval_seed"])
