@@ -469,13 +469,23 @@ def render_markdown(
         "|---|---|",
         f"| CPU | {machine['cpu']} ({machine['cores']} cores) |",
         f"| GPU | {machine['gpu'] or 'none'} (device `{machine['device']}`) |",
-        f"| software | Python {machine['python']}, torch {machine['torch']}, lerobot {machine['lerobot']} |",
+        "| software | "
+        + (
+            machine.get("software")
+            or f"python {machine['python']}, torch {machine['torch']}, lerobot {machine['lerobot']}"
+        )
+        + " |",
         f"| platform | {machine['platform']} |",
         f"| commit | {machine.get('commit') or '?'} (this report) |",
         *(
             [f"| trainings made at | {', '.join(f'{c} ({n})' for c, n in results['run_commits'].items())} |"]
             if results.get("run_commits")
             else []
+        ),
+        *(  # one run directory can span venvs: which simulator made which numbers
+            f"| {what} made with | {', '.join(f'{v} ({n})' for v, n in counts.items())} |"
+            for what, counts in results.get("run_software", {}).items()
+            if counts
         ),
         "",
         "## Budget",

@@ -8,10 +8,10 @@ Layout::
      "replaced": [...],                                  # results of checkpoints trained again
      "settings", "machine", "invocation", ...}           # the last invocation's (the report's head)
 
-    entry = {"train_seconds", "train_command", "train_commit",
+    entry = {"train_seconds", "train_command", "train_commit", "train_software",
              "train_resumed_at": [step, ...],                   # only a training stopped and resumed
              "main": result, "k": {k: result}, "periodic": {step: result}}
-    result = {"success", "n_episodes", "eval_seconds", "command", "latency_ms", ...}
+    result = {"success", "n_episodes", "eval_seconds", "command", "software", "latency_ms", ...}
 
 It is saved after every result. Several pfm-benchmark processes may run into one
 ``--output-dir`` (one per seed, or a methods study beside the main run): each save re-reads the
@@ -139,6 +139,20 @@ def training_commits(record: dict) -> Counter:
         for entry in seeds.values()
         if "train_seconds" in entry
     )
+
+
+def software_counts(record: dict) -> dict[str, Counter]:
+    """How many of the record's trainings and evaluations (rollouts included) ran with each
+    software stack (``runner.software_versions``; ``unrecorded``: run before it was noted)."""
+    counts = {"trainings": Counter(), "evaluations": Counter()}
+    for methods in record["runs"].values():
+        for seeds in methods.values():
+            for entry in seeds.values():
+                if "train_seconds" in entry:
+                    counts["trainings"][entry.get("train_software") or "unrecorded"] += 1
+                for result in evaluations(entry):
+                    counts["evaluations"][result.get("software") or "unrecorded"] += 1
+    return counts
 
 
 def cli_minutes(record: dict) -> float:

@@ -670,6 +670,8 @@ def run_logged(command: list[str], log: Path, settings: dict, show) -> float:
     # Runs of one --output-dir may span code changes (--resume): the report lists the commits.
     # Written first, so that a run stopped half-way (a training resumed later) names its code too.
     (log.parent / f"{log.stem}.commit").write_text(f"{code_commit() or 'unknown'}\n")
+    # And the simulators and learning stack: one run directory can span venvs (MuJoCo 4.0 to 4.2).
+    (log.parent / f"{log.stem}.software").write_text(software_versions() + "\n")
     start = time.perf_counter()
     run_streaming(command, log, cli_env(settings["threads"]), show)
     seconds = time.perf_counter() - start
@@ -690,6 +692,12 @@ def previous_seconds(log: Path) -> float:
 def previous_commit(log: Path) -> str:
     path = log.parent / f"{log.stem}.commit"
     return path.read_text().strip() if path.exists() else "unknown"
+
+
+def previous_software(log: Path) -> str | None:
+    """The :func:`software_versions` a CLI ran with (None: run before they were noted)."""
+    path = log.parent / f"{log.stem}.software"
+    return path.read_text().strip() if path.exists() else None
 
 
 def record_progress(line: str) -> str | None:
@@ -951,6 +959,8 @@ class Benchmark:
             made = resumed_training(trained, resumes)
             entry["train_resumed_at"] = [r["from_step"] for r in resumes]
         entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
+        if software := previous_software(log):  # the attempt that finished it
+            entry["train_software"] = software
         if not finished:  # trained here, now (else cli returned None): never a re-used training's
             keep = {*periodic_steps(settings, method), steps}
             for path in prune_checkpoints(train_dir, keep):
@@ -1039,6 +1049,8 @@ class Benchmark:
             "eval_seconds": seconds,
             "command": shown_command,
         }
+        if software := previous_software(sub / f"{name}.log"):
+            result["software"] = software
         if episodes is None:
             latency_path = eval_dir / LATENCY_FILE
             if not latency_path.exists():
@@ -1064,6 +1076,7 @@ class Benchmark:
                 return
             step(f"{where}: {self.settings['eval_episodes']} episodes, {method.label}")
             result = rollout_success(self.settings, self.recordings[task], data_dir, seed, method.rollout)
+            result["software"] = software_versions()
             path.write_text(json.dumps(result, indent=1))
         entry["main"] = json.loads(path.read_text())
         step(f"    {where}: success {entry['main']['success']:.0f}% of {entry['main']['n_episodes']}")
@@ -1092,6 +1105,25 @@ def code_commit() -> str | None:
     return commit + ("+changes" if changed else "")
 
 
+# What a run's numbers depend on besides the code: the simulators' physics and the learning stack.
+SOFTWARE_PACKAGES = ("torch", "lerobot", "mujoco", "metaworld")
+
+
+def software_versions() -> str:
+    """This venv's versions of :data:`SOFTWARE_PACKAGES` (the CLIs run in it), e.g.
+    ``"python 3.12.1, torch 2.14.1, lerobot 0.7.1, mujoco 4.2.0, metaworld 3.0.0"``; a package not
+    installed is left out."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = [f"python {platform.python_version()}"]
+    for name in SOFTWARE_PACKAGES:
+        try:
+            found.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            pass
+    return ", ".join(found)
+
+
 def machine_info(device: str) -> dict:
     import lerobot
     import torch
@@ -1113,6 +1145,7 @@ def machine_info(device: str) -> dict:
         "python": platform.python_version(),
         "torch": torch.__version__,
         "lerobot": getattr(lerobot, "__version__", "?"),
+        "software": software_versions(),
         "platform": platform.platform(),
         "commit": code_commit(),
     }

@@ -269,6 +269,7 @@ def main(argv: list[str] | None = None) -> None:
         settings=settings,
         machine=machine_info(settings["device"]),
         run_commits=dict(results_file.training_commits(bench.results)),
+        run_software={k: dict(c) for k, c in results_file.software_counts(bench.results).items()},
         invocation=invocation(argv),
         date=f"{datetime.now():%Y-%m-%d %H:%M}",
         total_minutes=(time.perf_counter() - start) / 60,

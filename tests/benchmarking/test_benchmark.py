@@ -240,6 +240,36 @@ def test_each_training_records_the_commit_that_made_it():
     assert "| trainings made at | abc1234 (30), unknown (2) |" in markdown
 
 
+def test_each_training_and_evaluation_records_the_simulators_it_ran_with():
+    """A record can span venvs (MuJoCo 4.0 to 4.2, torch updates): the report counts which
+    software stack made which trainings and evaluations, and names the older ones unrecorded."""
+    versions = runner.software_versions()
+    assert versions.startswith("python 3.") and ", torch " in versions and ", mujoco " in versions
+    results = fake_results()
+    runs = results["runs"]["close_door"]
+    runs["pfm_cfm"]["0"]["train_software"] = "mujoco 4.2.0"
+    runs["pfm_cfm"]["0"]["main"]["software"] = "mujoco 4.2.0"
+    counts = results_file.software_counts(results)
+    n_trainings = sum(
+        "train_seconds" in e for ms in results["runs"].values() for s in ms.values() for e in s.values()
+    )
+    n_results = sum(
+        len(results_file.evaluations(e))
+        for ms in results["runs"].values()
+        for s in ms.values()
+        for e in s.values()
+    )
+    assert counts["trainings"] == {"mujoco 4.2.0": 1, "unrecorded": n_trainings - 1}
+    assert counts["evaluations"] == {"mujoco 4.2.0": 1, "unrecorded": n_results - 1}
+
+    results["run_software"] = {k: dict(c) for k, c in counts.items()}
+    results["machine"]["software"] = versions
+    markdown = benchmark_report.render_markdown(results)
+    assert f"| trainings made with | mujoco 4.2.0 (1), unrecorded ({n_trainings - 1}) |" in markdown
+    assert f"| evaluations made with | mujoco 4.2.0 (1), unrecorded ({n_results - 1}) |" in markdown
+    assert f"| software | {versions} |" in markdown
+
+
 def test_processes_writing_one_record_keep_each_others_runs(tmp_path):
     """Two pfm-benchmark processes in one --output-dir (one per seed): each save writes back the
     sub-runs that process touched and keeps the other's, even the ones it loaded earlier."""
@@ -400,6 +430,10 @@ def test_ci_budget_end_to_end_through_the_real_clis(tmp_path):
     commit = (runs / "close_door" / "pfm_cfm" / "seed0" / "train.commit").read_text().strip()
     assert commit == (runner.code_commit() or "unknown") and f"{commit} (2)" in markdown
     saved = json.loads((runs / "results.json").read_text())["runs"]["close_door"]
+    versions = runner.software_versions()
+    assert saved["pfm_cfm"]["0"]["train_software"] == versions == saved["pfm_cfm"]["0"]["k"]["2"]["software"]
+    assert saved["random_actions"]["0"]["main"]["software"] == versions
+    assert f"| trainings made with | {versions} (2) |" in markdown
     assert set(saved["pfm_cfm"]["0"]["k"]) == {"1", "2"}
     assert saved["diffusion_images"]["0"]["main"]["n_episodes"] == 2
     chance = saved["random_actions"]["0"]["main"]  # no training, no lerobot-eval: its own rollouts
