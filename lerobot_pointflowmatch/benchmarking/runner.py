@@ -689,15 +689,15 @@ def previous_seconds(log: Path) -> float:
     return float(path.read_text()) if path.exists() else math.nan
 
 
-def previous_commit(log: Path) -> str:
-    path = log.parent / f"{log.stem}.commit"
-    return path.read_text().strip() if path.exists() else "unknown"
-
-
-def previous_software(log: Path) -> str | None:
-    """The :func:`software_versions` a CLI ran with (None: run before they were noted)."""
-    path = log.parent / f"{log.stem}.software"
+def noted_beside(log: Path, kind: str) -> str | None:
+    """What :func:`run_logged` wrote beside ``log`` (``kind``: ``commit``, ``software``); None for a
+    CLI run before that was noted."""
+    path = log.parent / f"{log.stem}.{kind}"
     return path.read_text().strip() if path.exists() else None
+
+
+def previous_commit(log: Path) -> str:
+    return noted_beside(log, "commit") or "unknown"
 
 
 def record_progress(line: str) -> str | None:
@@ -959,7 +959,7 @@ class Benchmark:
             made = resumed_training(trained, resumes)
             entry["train_resumed_at"] = [r["from_step"] for r in resumes]
         entry["train_seconds"], entry["train_command"], entry["train_commit"] = made
-        if software := previous_software(log):  # the attempt that finished it
+        if software := noted_beside(log, "software"):  # the attempt that finished it
             entry["train_software"] = software
         if not finished:  # trained here, now (else cli returned None): never a re-used training's
             keep = {*periodic_steps(settings, method), steps}
@@ -1049,7 +1049,7 @@ class Benchmark:
             "eval_seconds": seconds,
             "command": shown_command,
         }
-        if software := previous_software(sub / f"{name}.log"):
+        if software := noted_beside(sub / f"{name}.log", "software"):
             result["software"] = software
         if episodes is None:
             latency_path = eval_dir / LATENCY_FILE
