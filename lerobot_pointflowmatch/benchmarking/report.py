@@ -309,6 +309,19 @@ def swept_ks(results: dict, tasks: list[str]) -> list[int]:
     return sorted(ks)
 
 
+def k_sweep_text(ks: list[int], budget_ks: list[int]) -> str:
+    """The budget table's k sweep: every k the report shows, and where some come from runs of
+    another invocation into the same run directory (a budget that sweeps no k can show the
+    methods study's sweep of its trainings)."""
+    if not ks:
+        return "none"
+    text = ", ".join(map(str, ks)) + " (CFM and DDIM)"
+    if set(ks) - set(budget_ks):
+        own = ", ".join(map(str, budget_ks)) if budget_ks else "none"
+        text += f"; this budget's own: {own}, the others from another budget's runs in this record"
+    return text
+
+
 def compared_tasks(results: dict, tasks: list[str], methods: list[str]) -> list[str]:
     """The tasks on which every trained method has a result (its means compare like with like)."""
     trained = [m for m in methods if not METHODS[m].rollout]
@@ -503,7 +516,7 @@ def render_markdown(
         f"{', '.join(map(str, s['seeds']))} (`lerobot-train --seed`) |",
         f"| evaluation | {s['eval_episodes']} episodes per run (`lerobot-eval`, seeds {s['eval_seed']} + i), "
         f"{episode_limit(s['episode_length'], metaworld)} |",
-        f"| k sweep | {', '.join(map(str, ks)) + ' (CFM and DDIM)' if ks else 'none'} |",
+        f"| k sweep | {k_sweep_text(ks, s['ks'])} |",
         *(
             [
                 f"| periodic evaluations | {s['periodic_evals']} checkpoints of each "
