@@ -309,16 +309,17 @@ def swept_ks(results: dict, tasks: list[str]) -> list[int]:
     return sorted(ks)
 
 
-def k_sweep_text(ks: list[int], budget_ks: list[int]) -> str:
-    """The budget table's k sweep: every k the report shows, and where some come from runs of
-    another invocation into the same run directory (a budget that sweeps no k can show the
-    methods study's sweep of its trainings)."""
+def k_sweep_text(ks: list[int], own_ks: list[int]) -> str:
+    """The budget table's k sweep: every k the report shows (:func:`swept_ks`), and, where some
+    are not in this invocation's ``own_ks`` (its settings'), that those come from runs another
+    invocation made into the same record (the 12-task table shows the methods study's sweep of
+    its trainings)."""
     if not ks:
         return "none"
     text = ", ".join(map(str, ks)) + " (CFM and DDIM)"
-    if set(ks) - set(budget_ks):
-        own = ", ".join(map(str, budget_ks)) if budget_ks else "none"
-        text += f"; this budget's own: {own}, the others from another budget's runs in this record"
+    if set(ks) - set(own_ks):
+        own = ", ".join(map(str, own_ks)) if own_ks else "none"
+        text += f"; this run's own: {own}, the others from runs of other invocations in this record"
     return text
 
 

@@ -157,10 +157,10 @@ def test_methods_run_on_some_tasks_get_a_table_of_their_own(tmp_path):
         "40.0 ± 0.0",
     ]
     assert not table_rows(markdown, "points + CFM on SO(3)")  # neither run nor asked for
-    # The budget sweeps no k: its table says the sweep shown is another budget's runs.
+    # This run sweeps no k: its table says the sweep shown is other invocations' runs.
     assert table_rows(markdown, "k sweep")[0][1] == (
-        "1, 2, 4 (CFM and DDIM); this budget's own: none, "
-        "the others from another budget's runs in this record"
+        "1, 2, 4 (CFM and DDIM); this run's own: none, "
+        "the others from runs of other invocations in this record"
     )
     benchmark_report.write_report(results, tmp_path / "RESULTS.md")  # the plots take the same view
     # Every method on every task: no extra table.
