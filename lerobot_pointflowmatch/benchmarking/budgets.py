@@ -223,10 +223,11 @@ BUDGETS["cpu_long"] = replace(
     BUDGETS["cpu"],
     description="the main job's budget (50 demos, 1000 steps at batch 32, where PointFlowMatch "
     "reaches 98 % on the hardened open_drawer) for every method and parametrization, 3 seeds, 50 "
-    "evaluation episodes per run and per k; on a 2-core CPU this spans several sessions (estimated: "
-    "7 trainings of about 4 min and 36 evaluations of about 1.5 min per task and seed, so about "
-    "85 min per task and seed, 17 h for 4 tasks x 3 seeds as one process; run one process per seed "
-    "into one --output-dir and continue with --resume)",
+    "evaluation episodes per run and per k; on a 2-core CPU this spans several sessions (measured "
+    "on LeRobot 0.7.1 with two processes side by side: PointFlowMatch trainings about 9 min, "
+    "50-episode evaluations about 2 min, the image diffusion's training 60 min; so about 3.3 h per "
+    "task and seed, 40 process-hours for 4 tasks x 3 seeds; run one process per seed into one "
+    "--output-dir and continue with --resume)",
     seeds=(0, 1, 2),
     num_episodes=50,
     steps=1000,
@@ -240,8 +241,9 @@ BUDGETS["cpu_long_x4"] = replace(
     BUDGETS["cpu_long"],
     description="cpu_long trained 4x longer (4000 steps at batch 32, the cosine schedule stretched "
     "with it) on open_drawer and close_door, for the methods that trail CFM / clean chunk there, "
-    "evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated: about 18 min per "
-    "training, so about 8 h for 2 tasks x 3 seeds x 4 methods on 2 cores as one process per seed)",
+    "evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated from cpu_long's "
+    "times: about 36 min per training, so about 15 process-hours for 2 tasks x 3 seeds x 4 methods "
+    "on 2 cores)",
     tasks=("open_drawer", "close_door"),
     steps=4000,
     ks=(),

@@ -11,7 +11,7 @@ table, the machine, the budget and every command go to ``--results``; the plots 
 The runs are in :mod:`lerobot_pointflowmatch.benchmarking` (``runner.py``), the methods and
 budgets in ``budgets.py``, the report in ``report.py``.
 
-    pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, about 17 h on 2 cores
+    pfm-benchmark                                  # docs/RESULTS.md: budget cpu_long, ~40 process-hours
     pfm-benchmark --budget ci                      # a smoke run (minutes)
     pfm-benchmark --suite metaworld                # docs/RESULTS_metaworld.md: DP3's 12 tasks, a night
     pfm-benchmark --suite metaworld --budget ci    # its smoke run
