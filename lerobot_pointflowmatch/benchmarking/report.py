@@ -409,7 +409,8 @@ def other_budgets_section(results: dict, tasks: list[str], others: list[dict], m
         description = f": {BUDGETS[budget].description}" if budget in BUDGETS else ""
         differs = f" Against this report's budget: {other['differs']}." if other.get("differs") else ""
         lines.append(
-            f"- `{budget}` (record `{other['path']}`; seeds with a result: {seeds}){description}.{differs}"
+            f"- `{budget}` (record `{other['path']}`; training seeds with a result per task: {seeds})"
+            f"{description}.{differs}"
         )
     return lines + [""]
 
@@ -551,7 +552,7 @@ def render_markdown(
     ]
     lines += [
         "",
-        "Seeds with a result per method: "
+        "Training seeds with a final result, per task (fewest to most where the tasks differ): "
         + ", ".join(f"{m} {seeds_with_result(results, tasks, m)}" for m in methods)
         + ".",
         *(

@@ -987,8 +987,11 @@ def test_the_metaworld_report_measures_the_gap_to_dp3_and_sets_other_budgets_bes
     assert rows[3][1:4] == ["CFM / clean chunk, DP3's statistic", "–", "40.0"]  # the 5 best of 6: 60..20
     assert table_rows(markdown, "DP3 (published)")[-1][2:] == ["100", "51", "75.5"]
     assert "pfm_flags: `--policy.down_dims=[128,256,512]` there only" in markdown
-    assert "Seeds with a result per method: pfm_cfm 1, random_actions 0, expert 0." in markdown
-    assert "seeds with a result: pfm_cfm 0 to 1)" in markdown  # the wide run has push only
+    assert (
+        "Training seeds with a final result, per task (fewest to most where the tasks differ): "
+        "pfm_cfm 1, random_actions 0, expert 0." in markdown
+    )
+    assert "training seeds with a result per task: pfm_cfm 0 to 1)" in markdown  # the wide run has push only
     assert json.loads(main_json.read_text()) == main and json.loads(wide_json.read_text()) == wide
 
     panda_json = tmp_path / "panda.json"
