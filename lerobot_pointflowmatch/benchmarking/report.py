@@ -226,6 +226,7 @@ def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
     SO(3) predict the velocity, DDIM the noise) and with both predicting the clean chunk, from
     the runs on ``tasks`` that have both methods, at the ``ks`` swept; empty when no claim has two
     pairs of runs."""
+    chance = across_tasks(results, "random_actions", tasks, main_value)
     rows = []
     for claim in PAPER_CLAIMS:
         k = max(ks) if claim.k == "most" and ks else claim.k
@@ -240,18 +241,20 @@ def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
             if diff is None:
                 continue
             mean, low, high, n = diff
-            values = [
-                cell(across_tasks(results, m, tasks, lambda e, m_k=k: claim_value(e, m_k))) for m in (a, b)
-            ]
+            stats = [across_tasks(results, m, tasks, lambda e, m_k=k: claim_value(e, m_k)) for m in (a, b)]
+            here = verdict(claim.relation, low, high)
+            if chance and all(s and s[0] <= chance[0] + EQUAL_MARGIN for s in stats):
+                # Two policies that both fail "match" trivially and differ by noise: no evidence.
+                here = f"says nothing: both within {EQUAL_MARGIN:g} points of chance"
+            values = [cell(s) for s in stats]
             k_shown = "preset" if k == "default" else f"{k}" + (" (largest run)" if claim.k == "most" else "")
             rows.append(
                 f"| {claim.label} (paper: {claim.paper}) | {name}: {short_label(a)} vs {short_label(b)} "
                 f"| {k_shown} | {values[0]} | {values[1]} | {mean:+.1f} ({low:+.1f} to {high:+.1f}, {n}) "
-                f"| {verdict(claim.relation, low, high)} |"
+                f"| {here} |"
             )
     if not rows:
         return []
-    chance = across_tasks(results, "random_actions", tasks, main_value)
     return [
         "## The paper's claims",
         "",
@@ -260,7 +263,8 @@ def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
         "trainings and evaluation episodes. Success is the mean over tasks per seed, then mean ± std "
         "over seeds; the difference is the mean over the (task, seed) runs both methods have, with its "
         f'95 % interval (Student\'s t) and their number. "Matches" holds when that interval lies within '
-        f'±{EQUAL_MARGIN:g} points; "far ahead" when it lies above 0.'
+        f'±{EQUAL_MARGIN:g} points; "far ahead" when it lies above 0; a claim says nothing where both '
+        f"methods' success lies within {EQUAL_MARGIN:g} points of chance."
         + (f" Chance level (random actions): {cell(chance)} %." if chance else ""),
         "",
         "| claim | parametrization | k | first (%) | second (%) | first − second (95 % interval, runs) "

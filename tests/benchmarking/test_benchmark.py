@@ -1113,7 +1113,11 @@ def test_the_paper_claims_section_reads_paired_differences():
     assert clean[5].startswith("+50.0") and clean[6] == "does not hold: the first ahead"
     # The t interval: differences (1, -1, 1, 1), mean 0.5, sd 1, t(3) = 3.18, so +-3.18 / sqrt(4).
     assert most[5] == "+0.5 (-1.1 to +2.1, 4)"
-    assert ("(c) Euclidean CFM matches CFM on SO(3) (paper: 67.8 vs 67.4)", "paper's") in rows
+    # (c) at the preset k: every method's fake success is the chance level's (25 %), so the
+    # "equal" claim says nothing, though the interval lies within 10 points.
+    euclid = rows[("(c) Euclidean CFM matches CFM on SO(3) (paper: 67.8 vs 67.4)", "paper's")]
+    assert euclid[3] == euclid[4] == "25.0 ± 14.1" and euclid[5] == "+0.0 (+0.0 to +0.0, 4)"
+    assert euclid[6] == "says nothing: both within 10 points of chance"
 
 
 def test_claim_verdicts():
