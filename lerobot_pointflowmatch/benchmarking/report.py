@@ -206,8 +206,11 @@ def paired_difference(
     return mean, mean - half, mean + half, len(diffs)
 
 
-def verdict(relation: str, low: float, high: float) -> str:
-    """What the interval of a - b says of an "equal" or an "ahead" claim."""
+def verdict(relation: str, low: float, high: float, both_at_chance: bool = False) -> str:
+    """What the interval of a - b says of an "equal" or an "ahead" claim; nothing where both
+    methods' success lies near the chance level (two failing policies "match" trivially)."""
+    if both_at_chance:
+        return f"says nothing: both within {EQUAL_MARGIN:g} points of chance"
     if relation == "equal":
         if -EQUAL_MARGIN <= low and high <= EQUAL_MARGIN:
             return f"holds (within {EQUAL_MARGIN:g} points)"
@@ -242,16 +245,13 @@ def claims_section(results: dict, tasks: list[str], ks: list[int]) -> list[str]:
                 continue
             mean, low, high, n = diff
             stats = [across_tasks(results, m, tasks, lambda e, m_k=k: claim_value(e, m_k)) for m in (a, b)]
-            here = verdict(claim.relation, low, high)
-            if chance and all(s and s[0] <= chance[0] + EQUAL_MARGIN for s in stats):
-                # Two policies that both fail "match" trivially and differ by noise: no evidence.
-                here = f"says nothing: both within {EQUAL_MARGIN:g} points of chance"
+            at_chance = bool(chance) and all(s and s[0] <= chance[0] + EQUAL_MARGIN for s in stats)
             values = [cell(s) for s in stats]
             k_shown = "preset" if k == "default" else f"{k}" + (" (largest run)" if claim.k == "most" else "")
             rows.append(
                 f"| {claim.label} (paper: {claim.paper}) | {name}: {short_label(a)} vs {short_label(b)} "
                 f"| {k_shown} | {values[0]} | {values[1]} | {mean:+.1f} ({low:+.1f} to {high:+.1f}, {n}) "
-                f"| {here} |"
+                f"| {verdict(claim.relation, low, high, at_chance)} |"
             )
     if not rows:
         return []

@@ -1129,3 +1129,4 @@ def test_claim_verdicts():
     assert verdict("ahead", 0.5, 9.0) == "holds"
     assert verdict("ahead", -9.0, -0.5) == "does not hold: the second ahead"
     assert verdict("ahead", -2.0, 9.0).startswith("not shown")
+    assert verdict("equal", -4.0, 6.0, both_at_chance=True).startswith("says nothing")
