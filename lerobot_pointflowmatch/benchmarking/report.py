@@ -333,6 +333,17 @@ def compared_tasks(results: dict, tasks: list[str], methods: list[str]) -> list[
     return [t for t in tasks if all(success_stats(results, t, m) for m in trained)]
 
 
+def k_tasks_text(k_tasks: list[str], compared: list[str]) -> str:
+    """The sentence that says which tasks the k sweep and the claims read: the same as the
+    table's, or more (every PointFlowMatch method ran there, a baseline did not)."""
+    if k_tasks == compared:
+        return " The k sweep and the paper's claims below are over these tasks too."
+    return (
+        f" The k sweep and the paper's claims below compare PointFlowMatch's methods only and are over "
+        f"the {len(k_tasks)} tasks all of those ran."
+    )
+
+
 def target_lines(results: dict, tasks: list[str], methods: list[str]) -> list[str]:
     """Meta-World: where the first PointFlowMatch method stands against DP3's published success,
     by DP3's statistic (the like-with-like one): on how many tasks at or above, the mean, and by
@@ -462,8 +473,12 @@ def render_markdown(
     s, machine = results["settings"], results["machine"]
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
-    # Means, the k sweep and the claims are over the tasks every method ran.
+    # Means are over the tasks every method ran; the k sweep and the claims, which compare
+    # PointFlowMatch's methods only, over the tasks all of those ran (a baseline that ran on
+    # fewer tasks, such as the image diffusion, does not narrow them).
     compared = compared_tasks(results, tasks, methods) or tasks
+    k_methods = [m for m in methods if METHODS[m].k_sweep]
+    k_tasks = compared_tasks(results, tasks, k_methods) or tasks
     metaworld = s.get("suite", "panda") == "metaworld"
     lines = ["# Results: Meta-World" if metaworld else "# Results", ""]
     if s["budget"].endswith("ci"):
@@ -579,18 +594,19 @@ def render_markdown(
             "",
             "Some methods ran on only some of the tasks (their mean above is left out); here every "
             f"method on the {len(compared)} tasks all of them ran, with means over those."
-            + (" The k sweep and the paper's claims below are over these tasks too." if ks else ""),
+            + (k_tasks_text(k_tasks, compared) if ks else ""),
             "",
             *success_table(results, compared, methods, metaworld),
             "",
         ]
-    k_methods = [m for m in methods if METHODS[m].k_sweep]
     if k_methods and ks:
         lines += [
             "## Inference steps k",
             "",
             "Success (%) and latency (ms per policy call) against k, mean over the tasks per seed, then "
-            "mean ± std over seeds. Latency: median of repeated calls on one fixed observation (see "
+            "mean ± std over seeds"
+            + (f" (the tasks: {', '.join(f'`{t}`' for t in k_tasks)})" if len(k_tasks) < len(tasks) else "")
+            + ". Latency: median of repeated calls on one fixed observation (see "
             "Notes); the paper's times are as printed there (hardware not stated).",
             "",
             "| | " + " | ".join(f"k = {k}" for k in ks) + " |",
@@ -601,7 +617,7 @@ def render_markdown(
             for key, unit, digits in (("success", "success (%)", 1), ("latency_ms", "latency (ms)", 1)):
                 ours = [
                     cell(
-                        across_tasks(results, m, compared, lambda e, k=k, key=key: k_value(e, k, key)), digits
+                        across_tasks(results, m, k_tasks, lambda e, k=k, key=key: k_value(e, k, key)), digits
                     )
                     for k in ks
                 ]
@@ -630,7 +646,7 @@ def render_markdown(
                 "</details>",
                 "",
             ]
-    lines += claims_section(results, compared, ks)
+    lines += claims_section(results, k_tasks, ks)
     lines += ["## Per run", "", "<details><summary>Every evaluation</summary>", ""]
     lines += [
         "| task | method | seed | k | success (%) | episodes | latency (ms) | train (s) | eval (s) |",
@@ -768,7 +784,8 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     s = results["settings"]
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
-    compared = compared_tasks(results, tasks, methods) or tasks  # the k sweep's, as in the report
+    k_methods = [m for m in methods if METHODS[m].k_sweep]
+    k_tasks = compared_tasks(results, tasks, k_methods) or tasks  # the k sweep's, as in the report
     metaworld = s.get("suite", "panda") == "metaworld"
     groups = [*tasks, "mean"]
     fig, ax = plt.subplots(figsize=(max(6.0, 1.8 + 1.6 * len(groups)), 4.4))
@@ -804,11 +821,11 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     plt.close(fig)
 
     fig, (ax_s, ax_t) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for m in (m for m in methods if METHODS[m].k_sweep):
+    for m in k_methods:
         name = short_label(m)
         for ax, key in ((ax_s, "success"), (ax_t, "latency_ms")):
             stats = [
-                across_tasks(results, m, compared, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks
+                across_tasks(results, m, k_tasks, lambda e, k=k, key=key: k_value(e, k, key)) for k in ks
             ]
             pts = [(k, st) for k, st in zip(ks, stats, strict=True) if st]
             if pts:

@@ -167,6 +167,31 @@ def test_methods_run_on_some_tasks_get_a_table_of_their_own(tmp_path):
     assert "## Every method on the same" not in benchmark_report.render_markdown(fake_results())
 
 
+def test_a_baseline_on_fewer_tasks_does_not_narrow_the_k_sweep_and_the_claims():
+    """The image diffusion ran on close_door only, every PointFlowMatch method on both tasks:
+    the success table on the same tasks has close_door alone, while the k sweep and the claims
+    (PointFlowMatch's methods only) stay over both tasks."""
+    results = fake_results()
+    results["runs"]["open_box"].pop("diffusion_images")
+    for method in benchmark_budgets.METHODS.values():
+        if method.k_sweep:  # open_box's sweep 20 points above close_door's, so the mean shows both
+            for entry in results["runs"]["open_box"][method.name].values():
+                for k, evaluation in entry["k"].items():
+                    evaluation["success"] = 10.0 * int(k) + 20.0
+    markdown = benchmark_report.render_markdown(results)
+    assert "## Every method on the same 1 tasks" in markdown
+    assert "compare PointFlowMatch's methods only and are over the 2 tasks all of those ran" in markdown
+    # Per seed the mean of close_door's 10 k and open_box's 10 k + 20: 10 k + 10.
+    assert table_rows(markdown, "DDIM / noise success (%), ours")[0][1:] == [
+        "20.0 ± 0.0",
+        "30.0 ± 0.0",
+        "50.0 ± 0.0",
+    ]
+    rows = {(r[0], r[1].split(":")[0]): r for r in table_rows(markdown, "(")}
+    k1 = rows[("(b) CFM far ahead of DDIM at k = 1 (paper: 36.8 vs 19.4)", "paper's")]
+    assert k1[5].endswith(", 4)")  # pairs on 2 tasks x 2 seeds, not on close_door's 2 alone
+
+
 def test_a_partial_study_shows_each_tasks_k_sweep_where_the_means_cannot():
     """No task has every method (DDIM / noise ran on open_box only, CFM / velocity on close_door
     only): the k table's means need every task and stay empty, the per-task table shows each
