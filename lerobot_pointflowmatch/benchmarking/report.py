@@ -333,6 +333,14 @@ def compared_tasks(results: dict, tasks: list[str], methods: list[str]) -> list[
     return [t for t in tasks if all(success_stats(results, t, m) for m in trained)]
 
 
+def k_sweep_view(results: dict, tasks: list[str], methods: list[str]) -> tuple[list[str], list[str]]:
+    """The k-swept methods (PointFlowMatch's) and the tasks all of them ran, which the k sweep,
+    its plot and the claims read: a baseline that ran on fewer tasks (the image diffusion) does
+    not narrow them; all ``tasks`` where none has every one of those methods."""
+    k_methods = [m for m in methods if METHODS[m].k_sweep]
+    return k_methods, compared_tasks(results, tasks, k_methods) or tasks
+
+
 def k_tasks_text(k_tasks: list[str], compared: list[str]) -> str:
     """The sentence that says which tasks the k sweep and the claims read: the same as the
     table's, or more (every PointFlowMatch method ran there, a baseline did not)."""
@@ -473,12 +481,8 @@ def render_markdown(
     s, machine = results["settings"], results["machine"]
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
-    # Means are over the tasks every method ran; the k sweep and the claims, which compare
-    # PointFlowMatch's methods only, over the tasks all of those ran (a baseline that ran on
-    # fewer tasks, such as the image diffusion, does not narrow them).
-    compared = compared_tasks(results, tasks, methods) or tasks
-    k_methods = [m for m in methods if METHODS[m].k_sweep]
-    k_tasks = compared_tasks(results, tasks, k_methods) or tasks
+    compared = compared_tasks(results, tasks, methods) or tasks  # the means' tasks
+    k_methods, k_tasks = k_sweep_view(results, tasks, methods)
     metaworld = s.get("suite", "panda") == "metaworld"
     lines = ["# Results: Meta-World" if metaworld else "# Results", ""]
     if s["budget"].endswith("ci"):
@@ -784,8 +788,7 @@ def plot(results: dict, success_png: Path, k_png: Path) -> None:
     s = results["settings"]
     tasks = s["tasks"]
     methods, ks = table_methods(results, tasks), swept_ks(results, tasks)
-    k_methods = [m for m in methods if METHODS[m].k_sweep]
-    k_tasks = compared_tasks(results, tasks, k_methods) or tasks  # the k sweep's, as in the report
+    k_methods, k_tasks = k_sweep_view(results, tasks, methods)
     metaworld = s.get("suite", "panda") == "metaworld"
     groups = [*tasks, "mean"]
     fig, ax = plt.subplots(figsize=(max(6.0, 1.8 + 1.6 * len(groups)), 4.4))
