@@ -240,14 +240,23 @@ BUDGETS["cpu_long"] = replace(
 BUDGETS["cpu_long_x4"] = replace(
     BUDGETS["cpu_long"],
     description="cpu_long trained 4x longer (4000 steps at batch 32, the cosine schedule stretched "
-    "with it) on open_drawer and close_door, for the methods that trail CFM / clean chunk there, "
-    "evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated from cpu_long's "
-    "times: about 36 min per training, so about 15 process-hours for 2 tasks x 3 seeds x 4 methods "
-    "on 2 cores)",
+    "with it) on open_drawer and close_door, for CFM / clean chunk and the methods that trail it "
+    "there, evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated from "
+    "cpu_long's record: its trainings took a median 5.6 min with two processes side by side, so "
+    "about 24 min per training and evaluation here, 12 process-hours for 2 tasks x 3 seeds x 5 "
+    "methods on 2 cores)",
     tasks=("open_drawer", "close_door"),
     steps=4000,
     ks=(),
-    methods=("pfm_cfm", "pfm_cfm_velocity", "pfm_ddim", "pfm_cfm_so3", "random_actions"),
+    # CFM on SO(3) under both parametrizations: the paper's claim (c) pairs the velocity ones.
+    methods=(
+        "pfm_cfm",
+        "pfm_cfm_velocity",
+        "pfm_ddim",
+        "pfm_cfm_so3",
+        "pfm_cfm_so3_velocity",
+        "random_actions",
+    ),
 )
 
 
