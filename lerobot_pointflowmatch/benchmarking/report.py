@@ -39,7 +39,9 @@ PAPER_K = {
 def short_label(method: str) -> str:
     """A method's label without its input ("CFM / velocity") for the k-sweep rows and lines."""
     label = METHODS[method].label
-    return label.removeprefix("PointFlowMatch (points, ").removeprefix("points + ").removesuffix(")")
+    if label.startswith("PointFlowMatch (points, "):  # the main row's label wraps the rest in ( )
+        return label.removeprefix("PointFlowMatch (points, ").removesuffix(")")
+    return label.removeprefix("points + ")
 
 
 def mean_std(values: list[float]) -> tuple[float, float, int] | None:

@@ -1155,3 +1155,15 @@ def test_claim_verdicts():
     assert verdict("ahead", -9.0, -0.5) == "does not hold: the second ahead"
     assert verdict("ahead", -2.0, 9.0).startswith("not shown")
     assert verdict("equal", -4.0, 6.0, both_at_chance=True).startswith("says nothing")
+
+
+def test_short_labels_drop_only_the_input_and_keep_their_parentheses():
+    """The rows that name a method without its input: the main row's "PointFlowMatch (points, ...)"
+    loses its wrapper, the others their "points + ", and a label that is neither stays whole."""
+    short = benchmark_report.short_label
+    assert short("pfm_cfm") == "CFM / clean chunk"
+    assert short("pfm_ddim") == "DDIM / noise"
+    assert short("diffusion_images") == "Diffusion Policy (images, LeRobot `diffusion`)"
+    for method in benchmark_budgets.METHODS:
+        label = short(method)
+        assert label and label.count("(") == label.count(")"), (method, label)
