@@ -29,6 +29,7 @@ class Method:
     images: bool = False  # reads the RGB image instead of the cloud
     rollout: str | None = None  # no policy, no training: "random" actions (the chance level) or the "expert"
     prediction: str | None = None  # what the network predicts (--policy.objective.prediction_type)
+    short_label: str | None = None  # the label without its input ("CFM / velocity"), where it names one
 
     @property
     def objective_flags(self) -> tuple[str, ...]:
@@ -70,6 +71,7 @@ def objective_methods(objective: str) -> list[Method]:
                 objective,
                 k_sweep=True,
                 prediction=prediction,
+                short_label=label,
             )
         )
     return methods

@@ -38,10 +38,7 @@ PAPER_K = {
 
 def short_label(method: str) -> str:
     """A method's label without its input ("CFM / velocity") for the k-sweep rows and lines."""
-    label = METHODS[method].label
-    if label.startswith("PointFlowMatch (points, "):  # the main row's label wraps the rest in ( )
-        return label.removeprefix("PointFlowMatch (points, ").removesuffix(")")
-    return label.removeprefix("points + ")
+    return METHODS[method].short_label or METHODS[method].label
 
 
 def mean_std(values: list[float]) -> tuple[float, float, int] | None:
