@@ -30,11 +30,13 @@ class Method:
     rollout: str | None = None  # no policy, no training: "random" actions (the chance level) or the "expert"
     prediction: str | None = None  # what the network predicts (--policy.objective.prediction_type)
     short_label: str | None = None  # the label without its input ("CFM / velocity"), where it names one
+    policy_flags: tuple[str, ...] = ()  # more lerobot-train flags of its own (a variant of a method)
 
     @property
-    def objective_flags(self) -> tuple[str, ...]:
-        """The method's own objective flags, after (so over) the budget's."""
-        return (f"--policy.objective.prediction_type={self.prediction}",) if self.prediction else ()
+    def own_flags(self) -> tuple[str, ...]:
+        """The method's own policy flags, after (so over) the budget's."""
+        prediction = (f"--policy.objective.prediction_type={self.prediction}",) if self.prediction else ()
+        return (*prediction, *self.policy_flags)
 
 
 # What the network predicts is a benchmark axis of its own: each objective runs with the paper's
@@ -81,6 +83,18 @@ METHODS: dict[str, Method] = {
     m.name: m
     for m in (
         *(method for objective in objective_configs() for method in objective_methods(objective)),
+        # Whether DDIM / noise fails on open_drawer for want of the gripper: under the paper's
+        # 10 : 10 : 1 weights its gripper loss stays at 1.0, what predicting zero noise scores
+        # (cpu_long_x4). The Panda's layout only (10-D end effector).
+        Method(
+            "pfm_ddim_gripper1",
+            "points + DDIM / noise, gripper loss weight 1 (the Panda's end effector)",
+            "pointflowmatch",
+            "ddim",
+            prediction="epsilon",
+            short_label="DDIM / noise, gripper weight 1",
+            policy_flags=("--policy.action_layout=xyz:3, rot6d, gripper*1",),
+        ),
         Method(
             "diffusion_images", "Diffusion Policy (images, LeRobot `diffusion`)", "diffusion", images=True
         ),

@@ -240,7 +240,7 @@ def train_command(
             f"--policy.objective.type={method.objective}",
             *settings["pfm_flags"],
             *settings["objective_flags"].get(method.objective, []),
-            *method.objective_flags,
+            *method.own_flags,
         ]
     else:
         policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings["diffusion_flags"]]

@@ -1167,3 +1167,23 @@ def test_short_labels_drop_only_the_input_and_keep_their_parentheses():
     for method in benchmark_budgets.METHODS:
         label = short(method)
         assert label and label.count("(") == label.count(")"), (method, label)
+
+
+def test_the_gripper_weight_variant_changes_only_the_gripper_weight_of_ddim_noise():
+    """pfm_ddim_gripper1 is DDIM / noise with the gripper weighed like xyz and rot6d: its
+    training flags are DDIM / noise's plus a layout that differs from the end effector's
+    only in the gripper's weight (so a gap between the two is the weight's)."""
+    from dataclasses import replace as replaced
+
+    from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, GRIPPER, ActionLayout
+
+    settings = runner.resolve_settings(benchmark.build_parser().parse_args(["--budget", "cpu_long_x4"]))
+    methods = benchmark_budgets.METHODS
+    variant = runner.train_command(settings, methods["pfm_ddim_gripper1"], "t", 0, Path("d"), Path("o"))
+    base = runner.train_command(settings, methods["pfm_ddim"], "t", 0, Path("d"), Path("o"))
+    (layout_flag,) = [flag for flag in variant if flag not in base]
+    assert variant.index(layout_flag) > variant.index("--policy.objective.prediction_type=epsilon")
+    assert set(base) <= set(variant)
+    layout = ActionLayout.parse(layout_flag.split("=", 1)[1])
+    gripper_weight_1 = tuple(replaced(b, weight=1.0) if b.kind == GRIPPER else b for b in EE_LAYOUT.blocks)
+    assert layout.blocks == gripper_weight_1 and layout.blocks != EE_LAYOUT.blocks
