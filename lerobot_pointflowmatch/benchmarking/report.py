@@ -174,9 +174,10 @@ _T975 = (12.71, 4.30, 3.18, 2.78, 2.57, 2.45, 2.36, 2.31, 2.26, 2.23, 2.20, 2.18
 
 
 def method_of(objective: str, prediction: str) -> str | None:
-    """The benchmark method that runs ``objective`` predicting ``prediction``."""
+    """The benchmark method that runs ``objective`` predicting ``prediction`` (not a variant of
+    it with flags of its own, such as ``pfm_ddim_gripper1``)."""
     for name, m in METHODS.items():
-        if m.objective == objective and m.prediction == prediction:
+        if m.objective == objective and m.prediction == prediction and not m.policy_flags:
             return name
     return None
 

@@ -1187,3 +1187,5 @@ def test_the_gripper_weight_variant_changes_only_the_gripper_weight_of_ddim_nois
     layout = ActionLayout.parse(layout_flag.split("=", 1)[1])
     gripper_weight_1 = tuple(replaced(b, weight=1.0) if b.kind == GRIPPER else b for b in EE_LAYOUT.blocks)
     assert layout.blocks == gripper_weight_1 and layout.blocks != EE_LAYOUT.blocks
+    # The paper's claims pair the methods themselves, never a variant.
+    assert benchmark_report.method_of("ddim", "epsilon") == "pfm_ddim"
