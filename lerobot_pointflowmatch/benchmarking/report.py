@@ -9,6 +9,7 @@ seeds), with the paper's numbers beside ours for reference.
 from __future__ import annotations
 
 import math
+import shlex
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
@@ -723,7 +724,9 @@ def render_markdown(
                 "and the command that made it), running nothing:",
                 "",
                 "```bash",
-                f"{results['invocation']} --resume --report-only --results-json {results['results_json']}",
+                f"{results['invocation']} --resume --report-only --results-json {results['results_json']}"
+                # --report-only writes no record: its --note lives on only in this command.
+                + (f" --note {shlex.quote(results['note'])}" if results.get("note") else ""),
                 "```",
                 "",
             ]

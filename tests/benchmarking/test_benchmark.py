@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import threading
 from pathlib import Path
@@ -396,9 +397,22 @@ def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(
     with pytest.raises(SystemExit, match=r"different budget \(steps"):
         benchmark.main([*argv, "--steps", "9", "--resume", "--results-json", str(path)])
 
-    benchmark.main(
-        [*argv, "--resume", "--report-only", "--results-json", str(path), "--results", str(results_md)]
-    )
+    note = "PARTIAL: seed 1's evaluation is missing"
+    report_only = [
+        *argv,
+        "--resume",
+        "--report-only",
+        "--results-json",
+        str(path),
+        "--results",
+        str(results_md),
+    ]
+    benchmark.main([*report_only, "--note", note])
+    markdown = results_md.read_text()
+    assert f"> {note}" in markdown
+    again = next(line for line in markdown.splitlines() if "--report-only" in line)
+    assert shlex.split(again)[-2:] == ["--note", note]  # kept by no record: the command carries it
+    benchmark.main(report_only)
     markdown = results_md.read_text()
     assert table_rows(markdown, "PointFlowMatch (points, CFM / clean chunk)")[0][1] == "50.0"
     assert table_rows(markdown, "CFM / clean chunk success (%), ours")[0][1:] == ["100.0"]
