@@ -260,7 +260,8 @@ BUDGETS["cpu_long_x4"] = replace(
     "there, evaluated at their preset k on 50 episodes x 3 seeds, no k sweep (estimated from "
     "cpu_long's record: its trainings took a median 5.6 min with two processes side by side, so "
     "about 24 min per training and evaluation here, 12 process-hours for 2 tasks x 3 seeds x 5 "
-    "methods on 2 cores)",
+    "methods on 2 cores), and DDIM / noise with the gripper's loss weight raised to 1 (added after "
+    "the first 5 methods ran: 6 trainings more)",
     tasks=("open_drawer", "close_door"),
     steps=4000,
     ks=(),
@@ -271,6 +272,9 @@ BUDGETS["cpu_long_x4"] = replace(
         "pfm_ddim",
         "pfm_cfm_so3",
         "pfm_cfm_so3_velocity",
+        # Whether DDIM / noise's open_drawer failure is the gripper's small loss weight; on
+        # close_door too, where its gripper never moves, to show the weight costs nothing there.
+        "pfm_ddim_gripper1",
         "random_actions",
     ),
 )
