@@ -38,6 +38,14 @@ class Method:
         prediction = (f"--policy.objective.prediction_type={self.prediction}",) if self.prediction else ()
         return (*prediction, *self.policy_flags)
 
+    @property
+    def action_layout_spec(self) -> str | None:
+        """The action layout its own flags train with (``--policy.action_layout``), or None: the
+        dataset's. A suite whose actions that layout does not fit cannot run the method."""
+        prefix = "--policy.action_layout="
+        specs = [flag[len(prefix) :] for flag in self.policy_flags if flag.startswith(prefix)]
+        return specs[-1] if specs else None
+
 
 # What the network predicts is a benchmark axis of its own: each objective runs with the paper's
 # parametrization and with the clean chunk (issue: at the main job's budget it decides the

@@ -99,15 +99,23 @@ def resolve_settings(args: argparse.Namespace) -> dict:
 
 def suite_methods(suite, asked: list[str] | None, budget_methods: tuple[str, ...] | None) -> list[str]:
     """The methods of a run: those asked for (each must apply to the suite's actions), else the
-    budget's, else every method whose objective can flow the suite's action layout (the layout
-    its action names declare: no cfm_so3 on Meta-World's 4-D actions)."""
+    budget's, else every method that applies and is not a variant (a method with flags of its
+    own runs where a budget or --methods names it). A method applies when its objective can
+    flow the suite's action layout (the layout its action names declare: no cfm_so3 on
+    Meta-World's 4-D actions) and its own layout, if it sets one, has the suite's blocks."""
     from lerobot_pointflowmatch.flows import objective_configs
     from lerobot_pointflowmatch.geometry.layout import ActionLayout
 
     layout = ActionLayout.from_names(suite.action_names)
+    shape = lambda lay: [(b.kind, b.width) for b in lay.blocks]  # noqa: E731
 
     def problems(name: str) -> list[str]:
-        objective = METHODS[name].objective
+        method = METHODS[name]
+        if method.action_layout_spec is not None:
+            own = ActionLayout.parse(method.action_layout_spec)
+            if shape(own) != shape(layout):
+                return [f"its action layout '{own}' does not fit the suite's actions ('{layout}')"]
+        objective = method.objective
         return objective_configs()[objective]().layout_problems(layout) if objective else []
 
     if asked is not None:
@@ -117,7 +125,8 @@ def suite_methods(suite, asked: list[str] | None, budget_methods: tuple[str, ...
                     f"method {name} does not apply to the {suite.name} suite: {problems(name)[0]}"
                 )
         return list(asked)
-    return [name for name in (budget_methods or METHODS) if not problems(name)]
+    every = [name for name, method in METHODS.items() if not method.policy_flags]
+    return [name for name in (budget_methods or every) if not problems(name)]
 
 
 # The settings a finished sub-run depends on: a resumed benchmark must keep them.

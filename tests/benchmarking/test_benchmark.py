@@ -911,6 +911,12 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
     assert all(study[key] == main_run[key] for key in runner.FINGERPRINT)
     assert set(study["tasks"]) < set(main_run["tasks"]) and len(study["tasks"]) >= 4
     assert {"pfm_ddim", "pfm_cfm_velocity", "pfm_ddim_sample", "diffusion_images"} <= set(study["methods"])
+    # A variant (flags of its own) runs only where a budget names it: not in CI's, the main
+    # table's or Meta-World's study, whose 4-D actions its Panda layout does not fit anyway.
+    x4 = runner.resolve_settings(parse(["--budget", "cpu_long_x4"]))
+    main_panda = runner.resolve_settings(parse(["--budget", "cpu_long"]))
+    assert "pfm_ddim_gripper1" in x4["methods"]
+    assert not {"pfm_ddim_gripper1"} & {*panda["methods"], *main_panda["methods"], *study["methods"]}
     assert study["ks"] == [1, 2, 4, 8, 16]
     # The table trains 3x as long as the first budget run, and differs from it in nothing else.
     assert main_run["budget"] == "metaworld" and main_run["steps"] == 3000
@@ -926,6 +932,10 @@ def test_each_suite_has_its_budgets_tasks_and_methods():
         (["--suite", "metaworld", "--budget", "cpu_long"], "no budget 'cpu_long' for the metaworld suite"),
         (["--suite", "metaworld", "--tasks", "open_drawer"], "Unknown Meta-World task 'open_drawer'"),
         (["--suite", "metaworld", "--methods", "pfm_cfm_so3"], "does not apply to the metaworld suite"),
+        (
+            ["--suite", "metaworld", "--methods", "pfm_ddim_gripper1"],
+            r"layout 'xyz:3, rot6d, gripper\*1' does",
+        ),
         (["--tasks", "push"], "Unknown task 'push'"),
     ):
         with pytest.raises(ValueError, match=message):
