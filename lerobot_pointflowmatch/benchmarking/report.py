@@ -725,6 +725,8 @@ def render_markdown(
                 "",
                 "```bash",
                 f"{results['invocation']} --resume --report-only --results-json {results['results_json']}"
+                # Without the run's folder the "Not run yet" paths would name a new timestamped one.
+                + (f" --output-dir {shlex.quote(results['output_dir'])}" if results.get("output_dir") else "")
                 # --report-only writes no record: its --note lives on only in this command.
                 + (f" --note {shlex.quote(results['note'])}" if results.get("note") else ""),
                 "```",

@@ -278,6 +278,8 @@ def main(argv: list[str] | None = None) -> None:
         commands=results_file.commands(bench.results),
         failures=bench.failures,
         results_json=str(args.results_json) if args.results_json else None,
+        # Where the runs are: the report's "Not run yet" paths, and its report-only command, name it.
+        output_dir=str(args.output_dir) if args.output_dir else None,
         missing=bench.missing,
         note=args.note,
     )

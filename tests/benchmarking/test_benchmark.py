@@ -437,6 +437,8 @@ def test_a_record_alone_writes_the_report_and_resumes_a_run_that_lost_its_files(
     assert not (run_dir / "close_door" / "data").exists()  # no demos: nothing needed them
     assert json.loads((run_dir / "results.json").read_text())["runs"] == record["runs"]
     assert table_rows(results_md.read_text(), "Random actions")[0][1] == "50.0"
+    # the report-only command names the run's folder, where the runs not finished yet would go
+    assert f"--report-only --results-json {path} --output-dir {run_dir}" in results_md.read_text()
 
 
 def run_benchmark(cwd: Path, argv: list[str]) -> tuple[list[str], dict]:
