@@ -19,6 +19,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot_pointflowmatch import PointFlowMatchConfig, make_pointflowmatch_pre_post_processors
 from lerobot_pointflowmatch.envs.panda.env import PandaPointCloudEnv
 from lerobot_pointflowmatch.envs.rendering import MultiCameraRenderer
+from lerobot_pointflowmatch.policy.features import model_input_features
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig
 from lerobot_pointflowmatch.processor.pointcloud_steps import DepthCamera
 
@@ -72,8 +73,8 @@ def main() -> None:
     config = PointFlowMatchConfig(device="cpu", use_color=True, cloud=cloud)
     config.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (10,))}
     config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
-    config.validate_features()  # adds the cloud feature the depth step will make
-    print(f"policy cloud feature: {config.input_features[KEY]}")
+    config.validate_features()
+    print(f"policy cloud feature: {model_input_features(config)[KEY]}")  # what the depth steps make
 
     preprocessor, _ = make_pointflowmatch_pre_post_processors(config)  # no stats: no normalization
     transitions = list(preprocessor.step_through(observation))

@@ -14,12 +14,19 @@ of checking versions itself:
 - :func:`slow_chunk_query`: the method of LeRobot's dataset that ``PFM_FAST_DATASET`` replaces:
   the multi-frame query, which fetches whole rows (0.4.4 and 0.6.x), or 0.7's single-column
   view, whose numeric columns go through Python lists;
-- :func:`gym_sim_settings`: the simulator description 0.7's ``make_env`` builds envs from.
+- :func:`gym_sim_settings`: the simulator description 0.7's ``make_env`` builds envs from;
+- :func:`chunk_policy_spec`: 0.7's contract with callers of ``predict_action_chunk`` alone
+  (its policy server, remote and RTC inference), which earlier lines do not have;
+- the EMA of the weights (:data:`POLICY_EMA`, :func:`ema_train_flags`,
+  :func:`inference_model_dir`): 0.7's lerobot-train has its own (``--ema.*``, saved as
+  ``pretrained_model_ema/`` beside ``pretrained_model/``), which is the EMA there; on 0.4.4
+  and 0.6 the policy keeps one itself, inside ``model.safetensors``.
 """
 
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import Any
 
 import lerobot
@@ -101,3 +108,57 @@ def gym_sim_settings(
             "disable_env_checker": True,
         },
     }
+
+
+# Whether the policy keeps its own EMA of the weights (``use_ema``, ``ema_half_life_steps``):
+# on 0.4.4 and 0.6, which have none; on 0.7 lerobot-train's ``--ema`` is the EMA.
+POLICY_EMA = LINE != "0.7"
+# Where 0.7's lerobot-train writes a checkpoint's EMA weights, beside ``pretrained_model/``
+# (LeRobot's ``PRETRAINED_MODEL_EMA_DIR``).
+EMA_MODEL_DIR = "pretrained_model_ema"
+# The policy's EMA warms up as decay_n = (1 + n) / (10 + n) at its n-th update (from 0); 0.7's
+# "warmup" EMA with power 1 and inv_gamma 9 gives (s - 1) / (s + 8) at its s-th update (from
+# 1, which copies the weights): the same schedule one update later.
+EMA_WARMUP_INV_GAMMA = 9.0
+
+
+def ema_decay_cap(half_life_steps: float) -> float:
+    """The EMA's decay once warmed up: an old weight's share halves every ``half_life_steps``
+    optimizer steps."""
+    return 0.5 ** (1.0 / half_life_steps)
+
+
+def ema_train_flags(use_ema: bool = True, half_life_steps: float = 200.0) -> list[str]:
+    """lerobot-train flags for the policy's EMA settings (``use_ema``, ``ema_half_life_steps``).
+
+    On 0.7 they turn on LeRobot's EMA with the policy's schedule: ``min(2 ** (-1 / half_life),
+    warm-up)``, the warm-up of :data:`EMA_WARMUP_INV_GAMMA`. On 0.4.4 and 0.6 none are needed
+    (the policy averages its weights itself) and none exist.
+    """
+    if POLICY_EMA or not use_ema:
+        return []
+    return [
+        "--ema.type=warmup",
+        "--ema.power=1.0",
+        f"--ema.inv_gamma={EMA_WARMUP_INV_GAMMA}",
+        f"--ema.max_decay={ema_decay_cap(half_life_steps)!r}",
+    ]
+
+
+def inference_model_dir(checkpoint_dir: Path) -> Path:
+    """The folder of a checkpoint (``.../checkpoints/<step>``) whose weights act: 0.7's
+    ``pretrained_model_ema/`` when lerobot-train kept an EMA, else ``pretrained_model/`` (on
+    0.4.4 and 0.6 the policy's EMA is inside it)."""
+    ema = Path(checkpoint_dir) / EMA_MODEL_DIR
+    return ema if ema.is_dir() else Path(checkpoint_dir) / "pretrained_model"
+
+
+def chunk_policy_spec(prediction_steps: int, execution_steps: int) -> Any:
+    """0.7's ``ChunkPolicySpec`` for a policy served chunk by chunk on the current observation:
+    ``prediction_steps`` actions per chunk, the first ``execution_steps`` executed. Only 0.7
+    asks for it (``PreTrainedPolicy.chunk_inference_spec``)."""
+    if LINE != "0.7":
+        raise NotImplementedError(f"LeRobot {LEROBOT_VERSION} has no chunk serving contract.")
+    from lerobot.policies import ChunkPolicySpec
+
+    return ChunkPolicySpec(prediction_steps=prediction_steps, execution_steps=execution_steps)

@@ -20,6 +20,7 @@ from typing import Any
 
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.suites import get_suite, jsonable
+from lerobot_pointflowmatch.errors import ConfigError
 
 RECORDING_FILE = Path("meta") / "pfm_recording.json"
 
@@ -99,7 +100,7 @@ def read_recording_settings(root: str | Path) -> dict[str, Any] | None:
         raise ValueError(f"{path} has no 'env' settings with a 'task'; it was not written by pfm-record.")
     try:
         record["env"] = upgrade_env_settings(record["env"])
-    except (TypeError, ValueError) as error:
+    except (TypeError, ValueError, ConfigError) as error:
         raise ValueError(f"{path}: its cloud settings are not valid ({error}).") from None
     return record
 

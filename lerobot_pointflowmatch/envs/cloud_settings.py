@@ -18,6 +18,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from lerobot_pointflowmatch.errors import ConfigError
+
 # The Panda scene's cameras whose depth forms the cloud by default (the paper's four).
 DEFAULT_CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead")
 SAMPLINGS = ("random", "fps")
@@ -29,18 +31,22 @@ TABLE_CLEARANCE = 0.005  # metres
 
 @dataclass(frozen=True)
 class CloudSettings:
-    """How depth images become the policy's fixed-size cloud.
+    """How depth images become the policy's fixed-size cloud: (num_points, 3), or
+    (num_points, 6) with ``use_color``.
 
     Attributes:
-        cameras: cameras whose depth forms the cloud (the Panda scene's ``front``,
-            ``left_shoulder``, ``right_shoulder``, ``overhead``, ``wrist``).
-        camera_height, camera_width: depth image size in pixels.
-        num_points: points per cloud.
-        voxel_size: metres; None skips voxel downsampling.
-        table_clearance: metres; the cloud keeps points more than this above the table top (the
-            crop box's floor is raised to it). None keeps the table.
+        cameras: cameras whose depth forms the cloud, at least one (the Panda scene's
+            ``front``, ``left_shoulder``, ``right_shoulder``, ``overhead``, ``wrist``).
+        camera_height, camera_width: depth image size in pixels, >= 1.
+        num_points: points per cloud, >= 1.
+        voxel_size: metres, > 0; None skips voxel downsampling.
+        table_clearance: metres, >= 0; the cloud keeps points more than this above the table
+            top (the crop box's floor is raised to it). None keeps the table.
         use_color: append rgb in [0, 1] to each point.
         sampling: ``random`` (from the env's seeded RNG) or ``fps`` (farthest point).
+
+    Invalid settings raise :class:`~lerobot_pointflowmatch.errors.ConfigError`, one line
+    listing every field at fault.
     """
 
     cameras: tuple[str, ...] = DEFAULT_CAMERAS
@@ -56,7 +62,7 @@ class CloudSettings:
         object.__setattr__(self, "cameras", tuple(self.cameras))  # lists from JSON or draccus
         problems = self.problems()
         if problems:
-            raise ValueError("Invalid cloud settings:\n  - " + "\n  - ".join(problems))
+            raise ConfigError.listing("cloud settings", problems)
 
     def problems(self) -> list[str]:
         """What is wrong, each a sentence naming the field."""

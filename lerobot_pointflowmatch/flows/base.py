@@ -19,6 +19,7 @@ import draccus
 import torch
 from torch import Tensor
 
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.geometry.layout import EE_LAYOUT, ActionLayout
 
 
@@ -39,12 +40,26 @@ class ObjectiveConfig(draccus.ChoiceRegistry, ABC):
 
     ``--policy.objective.type=<name>`` picks the objective (``cfm`` when not given),
     ``--policy.objective.<field>=...`` sets one of its fields; a saved ``config.json`` holds
-    ``"objective": {"type": ..., <fields>}``.
+    ``"objective": {"type": ..., <fields>}``. An unknown name in a config file, and the
+    :meth:`problems` of the fields (which the policy config raises), are a
+    :class:`~lerobot_pointflowmatch.errors.ConfigError`.
     """
 
     @classmethod
     def default_choice_name(cls) -> str | None:
         return "cfm"
+
+    @classmethod
+    def get_choice_class(cls, name: str) -> type[ObjectiveConfig]:
+        """The config class registered as ``name``; an unknown name is a :class:`ConfigError`
+        listing the registered ones (draccus would only say it found no choice class)."""
+        known = cls.get_known_choices()
+        if name not in known:
+            raise ConfigError(
+                f"objective.type={name!r} is unknown; choose one of {sorted(known)} "
+                "(--policy.objective.type=...)."
+            )
+        return known[name]
 
     @property
     def type(self) -> str:
@@ -84,10 +99,11 @@ class ObjectiveConfig(draccus.ChoiceRegistry, ABC):
 
 
 def check_config(config: ObjectiveConfig, layout: ActionLayout | None = None) -> None:
-    """Raise a ValueError listing ``config.problems()`` (and its problems with ``layout``), if any."""
+    """Raise a :class:`ConfigError` listing ``config.problems()`` (and its problems with
+    ``layout``), if any."""
     problems = config.problems() + (config.layout_problems(layout) if layout is not None else [])
     if problems:
-        raise ValueError(f"Invalid objective '{config.type}':\n  - " + "\n  - ".join(problems))
+        raise ConfigError.listing(f"objective '{config.type}'", problems)
 
 
 def unknown_choice(field: str, value: Any, allowed: tuple[str, ...]) -> list[str]:

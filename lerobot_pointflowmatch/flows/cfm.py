@@ -10,9 +10,9 @@ Two parametrizations of the same flow (``prediction_type``):
   ``z1 - z0``;
 - ``sample``: the network outputs its estimate of the clean chunk ``z1`` and is regressed
   on it; the velocity is then ``(z1_hat - z_t) / (1 - t)``. Both describe the same ODE
-  (for the true minimizer); ``sample`` is a reweighting of the loss by ``(1 - t)^2`` that a
-  small network learns much faster, because it does not have to reproduce the ``-z_t``
-  part of the velocity. k = 1 then returns the network's direct estimate.
+  (for the true minimizer); ``sample`` is a reweighting of the loss by ``(1 - t)^2``, and
+  the network does not have to reproduce the ``-z_t`` part of the velocity. k = 1 then
+  returns the network's direct estimate.
 """
 
 from __future__ import annotations

@@ -58,6 +58,33 @@ def orthonormalize_rot6d(rot6d: Tensor) -> Tensor:
     return matrix_to_rot6d(rot6d_to_matrix(rot6d))
 
 
+# Below these, Gram-Schmidt has no direction to keep: a 3-vector shorter than ROT6D_MIN_NORM
+# (a real rot6d's are about 1 long; far shorter ones also underflow float32's squares), or
+# the second at an angle below ROT6D_MIN_SINE rad to the first (float32 rounding would then
+# pick the rotation about the first axis).
+ROT6D_MIN_NORM = 1e-6
+ROT6D_MIN_SINE = 1e-4
+
+
+def degenerate_rot6d(rot6d: Tensor) -> Tensor:
+    """Where Gram-Schmidt cannot make a rotation of a rot6d vector.
+
+    Degenerate: either 3-vector (nearly) zero, or the two (nearly) parallel (see
+    :data:`ROT6D_MIN_NORM` and :data:`ROT6D_MIN_SINE`). Orthonormalizing such a vector gives
+    NaN, zeros or a rotation set by rounding noise, never the one meant.
+
+    Args:
+        rot6d: (..., 6).
+    Returns:
+        (...,) bool, True where degenerate.
+    """
+    a1, a2 = rot6d[..., :3], rot6d[..., 3:]
+    n1, n2 = a1.norm(dim=-1), a2.norm(dim=-1)
+    # |a1 x a2| = |a1| |a2| sin(angle): scale-free, so tiny but well-formed vectors pass.
+    sine_part = torch.linalg.cross(a1, a2).norm(dim=-1)
+    return ~((n1 > ROT6D_MIN_NORM) & (n2 > ROT6D_MIN_NORM) & (sine_part > ROT6D_MIN_SINE * n1 * n2))
+
+
 # ---------------------------------------------------------------------- numpy twins (MuJoCo code)
 def matrix_to_rot6d_np(rot: np.ndarray) -> np.ndarray:
     """First two columns of rotation matrices, column-major.

@@ -6,11 +6,12 @@ import logging
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import CFMConfig, ObjectiveConfig, objective_configs
 from lerobot_pointflowmatch.geometry.layout import ActionLayout, LayoutError, action_names
 from lerobot_pointflowmatch.models.pointnet import NORMS
@@ -25,8 +26,10 @@ class PointFlowMatchConfig(PreTrainedConfig):
     point clouds, and a conditional 1D U-Net trained by conditional flow matching generates
     ``horizon`` future actions of any robot, described by an action layout (``action_layout``).
 
-    The defaults are the CPU preset (``configs/cpu.json``): small enough to train a useful
-    policy on 2 cores in minutes. ``configs/paper.json`` holds the paper's sizes.
+    The defaults are the CPU preset (``configs/cpu.json``), sized to train on a CPU;
+    ``configs/paper.json`` holds the paper's sizes. An invalid setting raises
+    :class:`~lerobot_pointflowmatch.errors.ConfigError` when the config is built, one line
+    naming each field at fault and its fix (on the command line, lerobot-train's last line).
 
     Inputs: ``observation.state`` (S,) (any robot state: joints, an end-effector pose) and
     ``pointcloud_key`` (N, 3), or (N, 6) with colour when ``use_color``. Output: ``action`` (A,).
@@ -40,14 +43,14 @@ class PointFlowMatchConfig(PreTrainedConfig):
             it through its action names (``pfm-record``'s: "xyz:3, rot6d, gripper"), else every
             dimension is Euclidean ("action:A"). Resolved when the policy is built and saved
             with it. See :mod:`lerobot_pointflowmatch.geometry.layout`.
-        n_obs_steps: frames of (state, cloud) history given to the policy (paper: 2).
-        horizon: future actions predicted per inference (paper: 32). Must be divisible by
+        n_obs_steps: frames of (state, cloud) history given to the policy, >= 1 (paper: 2).
+        horizon: future actions predicted per inference (paper: 32). A positive multiple of
             ``2 ** (len(down_dims) - 1)`` because the U-Net halves the sequence per level.
-        n_action_steps: actions executed before predicting again (paper: 1, receding horizon;
-            CPU preset: 8, half the chunk, which gives consistent motion: on the main job
-            100 % success against 48 % with 1, see README "Measured").
-        frame_stride: dataset frames between consecutive observations and actions. The paper
-            subsamples 20 Hz demos by 3 (``frame_stride=3``); run the environment at
+        n_action_steps: actions executed before predicting again, in [1, horizon] (paper: 1,
+            receding horizon; CPU preset: 8, half the chunk; docs/measurements.md#the-main-job
+            compares the two).
+        frame_stride: dataset frames (>= 1) between consecutive observations and actions. The
+            paper subsamples 20 Hz demos by 3 (``frame_stride=3``); run the environment at
             ``dataset_fps / frame_stride`` so that one control step spans one stride.
         pointcloud_key: the observation key the policy reads the cloud from.
         use_color: expect (N, 6) clouds, xyz then rgb.
@@ -60,7 +63,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
     training, ``cloud.eval_sampling`` at inference). Saved with the policy, so evaluation
     repeats exactly what training did.
 
-    Normalization (see README, "Normalization"):
+    Normalization (see docs/policy.md#decisions):
         normalization_mapping: LeRobot's per-feature-type modes. The point cloud is a STATE
             feature for LeRobot, so it is min-max normalized with its own dataset statistics
             (the workspace extent), like ``observation.state``.
@@ -75,8 +78,9 @@ class PointFlowMatchConfig(PreTrainedConfig):
             cross-process statistics under DDP) or "none".
 
     Velocity network (conditional 1D U-Net with FiLM):
-        down_dims, kernel_size, n_groups: U-Net widths, temporal kernel, GroupNorm groups.
-        time_embed_dim: sinusoidal time embedding size (paper: 256).
+        down_dims, kernel_size, n_groups: U-Net widths (each divisible by ``n_groups``),
+            temporal kernel, GroupNorm groups.
+        time_embed_dim: sinusoidal time embedding size, even (paper: 256).
 
     Objective and inference:
         objective: the training objective and its settings (an :class:`ObjectiveConfig`;
@@ -84,19 +88,24 @@ class PointFlowMatchConfig(PreTrainedConfig):
             fields; README's objectives table lists them): "cfm" (Euclidean conditional flow
             matching, the paper's default; the CPU preset predicts the clean chunk, see
             ``flows/cfm.py``), "cfm_so3" (xyz and gripper as "cfm", the orientation flowing
-            along SO(3) geodesics from an IGSO(3) start; the network outputs 7 values per
-            step) or "ddim" (the paper's diffusion baseline, see ``flows/ddim.py``).
-        num_inference_steps: k Euler steps (DDIM steps for "ddim", at most its
+            along SO(3) geodesics from an IGSO(3) start; predicting velocities, the network
+            outputs an angular velocity (3 values) per rot6d block) or "ddim" (the paper's
+            diffusion baseline, see ``flows/ddim.py``).
+        num_inference_steps: k >= 1 Euler steps (DDIM steps for "ddim", at most its
             ``train_steps``) at inference; change it at eval time freely.
         mask_loss_for_padding: ignore action steps past the episode end. Off by default:
             LeRobot pads by repeating the last frame, which teaches the policy to stop.
-        gripper_range: after unnormalization every gripper block is clipped to this range;
-            None (default): to the range the demos span (the action statistics' min and max).
+        gripper_range: (low, high), low < high: after unnormalization every gripper block is
+            clipped to this range; None (default): to the range the demos span (the action
+            statistics' min and max).
 
     EMA and optimization:
-        use_ema: keep an exponential moving average of the weights; it acts at inference and
-            is saved beside the trained weights (so resuming training is exact).
-        ema_half_life_steps: optimizer steps after which an old weight's share halves
+        use_ema: keep an exponential moving average of the weights; it acts at inference.
+            On LeRobot 0.4.4 and 0.6 the policy keeps it, saved beside the trained weights (so
+            resuming training is exact). On 0.7 lerobot-train's EMA is the EMA: pass
+            ``compat.ema_train_flags(use_ema, ema_half_life_steps)`` (``pfm-quickstart`` does),
+            and evaluate the checkpoint's ``pretrained_model_ema/``.
+        ema_half_life_steps: optimizer steps (> 0) after which an old weight's share halves
             (paper: 1000 batches). Early on the decay is capped at (1 + n) / (10 + n).
         optimizer_*: AdamW preset; scheduler_*: cosine schedule with linear warm-up.
     """
@@ -198,7 +207,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
             problems.append(f"ema_half_life_steps={self.ema_half_life_steps} must be > 0.")
         problems.extend(self.cloud.problems())
         if problems:
-            raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))
+            raise ConfigError.listing("PointFlowMatchConfig", problems)
 
     @property
     def layout(self) -> ActionLayout:
@@ -254,10 +263,13 @@ class PointFlowMatchConfig(PreTrainedConfig):
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
 
     def validate_features(self) -> None:
-        """Check the features the policy needs and drop inputs it does not use.
+        """Check the features the policy needs; change nothing.
 
-        Dropping unused inputs (images, depth, ...) keeps them out of the data loader's
-        history queries and out of the normalizer.
+        Needed: ``observation.state`` (S,); the cloud at ``pointcloud_key`` (N, 3 or 6), unless
+        ``cloud.cameras`` build it from depth images ((H, W) or LeRobot's (1, H, W) per camera);
+        ``action`` (A,) matching the action layout (empty: all Euclidean). What the policy derives
+        from them (the layout's default, the inputs it reads, the model's inputs) is in
+        :mod:`lerobot_pointflowmatch.policy.features`.
         """
         inputs = self.input_features or {}
         available = sorted(inputs)
@@ -269,61 +281,43 @@ class PointFlowMatchConfig(PreTrainedConfig):
             )
         for camera in self.cloud.cameras:
             depth = inputs.get(camera.depth_key)
-            if (
-                depth is not None
-                and len(depth.shape) == 3
-                and depth.shape[0] == 1
-                and not camera.depth_channel
-            ):
-                # A LeRobot 0.6+ depth image feature (is_depth_map): (1, H, W) per frame.
-                logging.info("PointFlowMatch reads '%s' as (1, H, W) depth images.", camera.depth_key)
-                camera.depth_channel = True
+            if depth is None:
+                continue  # not declared: the observation must carry it (checked per call)
+            shape = tuple(depth.shape)
+            image = shape[1:] if len(shape) == 3 and shape[0] == 1 else shape
+            if len(image) != 2 or 0 in image:
+                raise ValueError(
+                    f"camera '{camera.depth_key}': its depth feature has shape {shape}; expected a depth "
+                    "image (H, W), or (1, H, W) as LeRobot 0.6+ store depth, with H, W > 0."
+                )
         cloud = inputs.get(self.pointcloud_key)
-        if cloud is None and self.cloud.cameras:
-            # Built from depth by the pre-processor (a dataset of depth images).
-            cloud = PolicyFeature(FeatureType.STATE, (self.cloud.num_points, self.point_dim))
-            inputs = {**inputs, self.pointcloud_key: cloud}
-            self.input_features = inputs
-        if cloud is None:
+        if cloud is None and not self.cloud.cameras:
             raise ValueError(
                 f"PointFlowMatch needs a point cloud '{self.pointcloud_key}' of shape (N, {self.point_dim}) "
                 f"among the inputs; got {available}. Set --policy.pointcloud_key if it lives elsewhere."
             )
-        if len(cloud.shape) != 2 or cloud.shape[1] != self.point_dim:
-            raise ValueError(
-                f"'{self.pointcloud_key}' has shape {tuple(cloud.shape)}, expected (N, {self.point_dim}) "
-                f"({'xyz + rgb, use_color=True' if self.use_color else 'xyz, use_color=False'})."
-            )
+        if cloud is not None:
+            if len(cloud.shape) != 2 or cloud.shape[1] != self.point_dim:
+                raise ValueError(
+                    f"'{self.pointcloud_key}' has shape {tuple(cloud.shape)}, expected (N, {self.point_dim}) "
+                    f"({'xyz + rgb, use_color=True' if self.use_color else 'xyz, use_color=False'})."
+                )
+            if cloud.type not in (FeatureType.STATE, FeatureType.ENV):
+                raise ValueError(f"'{self.pointcloud_key}' must be a numeric feature, got type {cloud.type}.")
         action = (self.output_features or {}).get(ACTION)
         if action is None or len(action.shape) != 1:
             raise ValueError(
                 f"PointFlowMatch predicts an '{ACTION}' of shape (A,) among the outputs; got "
                 f"{None if action is None else tuple(action.shape)}."
             )
-        self._resolve_layout(action.shape[0])
-        if self.cloud.num_points is not None and cloud.shape[0] != self.cloud.num_points:
-            # The pre-processor samples every cloud to cloud.num_points: that is the policy's input.
-            sampled = PolicyFeature(cloud.type, (self.cloud.num_points, cloud.shape[1]))
-            inputs = {**inputs, self.pointcloud_key: sampled}
-            self.input_features = inputs
-        unused = [k for k in inputs if k not in (OBS_STATE, self.pointcloud_key)]
-        if unused:
-            logging.info("PointFlowMatch ignores the inputs %s.", unused)
-            self.input_features = {k: v for k, v in inputs.items() if k not in unused}
-        if cloud.type not in (FeatureType.STATE, FeatureType.ENV):
-            raise ValueError(f"'{self.pointcloud_key}' must be a numeric feature, got type {cloud.type}.")
-
-    def _resolve_layout(self, action_dim: int) -> None:
-        """Default the layout to all-Euclidean and check it against the action's width."""
-        if not self.action_layout:
-            self.action_layout = ActionLayout.euclidean(action_dim).spec()
-        layout = ActionLayout.parse(self.action_layout)
-        if layout.dim != action_dim:
+        action_dim = action.shape[0]
+        layout = ActionLayout.parse(self.action_layout) if self.action_layout else None
+        if layout is not None and layout.dim != action_dim:
             widths = " + ".join(str(b.width) for b in layout.blocks)
             raise ValueError(
                 f"action_layout '{layout}' covers {layout.dim} dims ({widths}) but '{ACTION}' has "
                 f"{action_dim}; declare one block per action dimension."
             )
-        problems = self.objective.layout_problems(layout)
+        problems = self.objective.layout_problems(layout or ActionLayout.euclidean(action_dim))
         if problems:
             raise ValueError("Invalid PointFlowMatchConfig:\n  - " + "\n  - ".join(problems))

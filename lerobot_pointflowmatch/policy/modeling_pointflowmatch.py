@@ -2,6 +2,9 @@
 
 The policy owns the public API (observation queues, receding-horizon execution, EMA,
 loading); the model owns the maths (encode the history, train and sample the flow).
+
+Inputs are checked once, by the pre-processor (shapes, NaN, empty clouds); the policy checks
+only shapes and keys, which cost no device sync.
 """
 
 from __future__ import annotations
@@ -18,16 +21,18 @@ from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.flows import FlowObjective
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
 from lerobot_pointflowmatch.models.unet1d import ConditionalUnet1d
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.policy.features import action_layout, resolve_features
 from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 
 def make_objective(config: PointFlowMatchConfig) -> FlowObjective:
-    """The training objective ``config.objective`` describes, for ``config.layout``'s actions."""
-    return config.objective.build(config.layout)
+    """The training objective ``config.objective`` describes, for the config's action layout."""
+    return config.objective.build(action_layout(config))
 
 
 class PointFlowMatchModel(nn.Module):
@@ -51,7 +56,7 @@ class PointFlowMatchModel(nn.Module):
         self.objective = make_objective(config)
         output = self.objective.output_layout
         self.velocity_net = ConditionalUnet1d(
-            action_dim=config.layout.dim,
+            action_dim=self.objective.action_layout.dim,
             out_dim=output.dim,  # cfm_so3 / velocity: an angular velocity (3) per rot6d (6)
             cond_dim=self.cond_dim,
             down_dims=config.down_dims,
@@ -116,9 +121,10 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
     """PointFlowMatch as a LeRobot policy.
 
     ``forward`` trains on batches of (B, T, ...) observation histories and (B, H, A)
-    action chunks; ``select_action`` takes one frame per call, keeps the last
+    action chunks; ``select_action`` takes one frame per call (a control tick), keeps the last
     ``n_obs_steps`` frames, predicts ``horizon`` actions and executes the first
-    ``n_action_steps`` of them before predicting again.
+    ``n_action_steps`` of them before predicting again. ``predict_action_chunk`` predicts a
+    chunk and changes nothing: the history advances in ``select_action`` only.
     """
 
     config_class = PointFlowMatchConfig
@@ -132,11 +138,20 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
         if dataset_meta is not None:
             config.declare_layout_from_features(dataset_meta.features)
         config.validate_features()
+        resolve_features(config)  # the layout's default and the inputs read, saved in config.json
         self.config = config
         self.model = PointFlowMatchModel(config)
         self.ema_model: PointFlowMatchModel | None = None
-        if config.use_ema:
+        if config.use_ema and compat.POLICY_EMA:
             self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+        elif config.use_ema and dataset_meta is not None:  # training on LeRobot 0.7
+            logging.info(
+                "LeRobot %s: lerobot-train's --ema is the EMA and the policy keeps none; for "
+                "ema_half_life_steps=%g pass %s.",
+                compat.LEROBOT_VERSION,
+                config.ema_half_life_steps,
+                " ".join(compat.ema_train_flags(True, config.ema_half_life_steps)),
+            )
         # Persisted so that a resumed run continues the EMA warm-up where it stopped.
         self.register_buffer("ema_num_updates", torch.zeros((), dtype=torch.long))
         self.reset()
@@ -163,7 +178,8 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def update(self) -> None:
-        """EMA step; LeRobot's training loop calls it after every optimizer step."""
+        """EMA step (LeRobot 0.4.4 and 0.6; on 0.7 lerobot-train's own EMA averages the weights);
+        LeRobot's training loop calls it after every optimizer step."""
         if self.ema_model is None:
             return
         n = int(self.ema_num_updates)
@@ -186,49 +202,133 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
 
     @property
     def inference_model(self) -> PointFlowMatchModel:
-        """The EMA weights when EMA is on, else the trained weights."""
+        """The policy's EMA weights when it keeps an EMA (LeRobot 0.4.4, 0.6), else its weights
+        (on 0.7, a checkpoint's ``pretrained_model_ema/`` holds lerobot-train's EMA as those)."""
         return self.ema_model if self.ema_model is not None else self.model
 
     @torch.no_grad()
     def predict_action_chunk(
         self, batch: dict[str, Tensor], generator: torch.Generator | None = None
     ) -> Tensor:
-        """Add one observation frame to the history and predict a full chunk.
+        """Predict a chunk of ``horizon`` actions; the policy's state (its observation history)
+        is left as it is, so calling it twice on one observation gives the same history.
 
         Args:
-            batch: ``observation.state`` (B, S) and the cloud (B, N, C), normalized.
+            batch: normalized observations (the pre-processor's output), either
+                - the current frame: ``observation.state`` (B, S) and the cloud (B, N, C). Its
+                  history is the frames ``select_action`` observed this episode followed by this
+                  one. With none observed (a caller of this method alone, such as LeRobot 0.7's
+                  chunk serving) the current frame stands for all ``n_obs_steps`` frames, as at
+                  the first step of an episode: no motion is seen, so for ``n_obs_steps > 1``
+                  such callers must pass a history (:meth:`chunk_inference_spec`);
+                - a history: ``observation.state`` (B, T, S) and the cloud (B, T, N, C),
+                  T = ``n_obs_steps``, oldest first, ``frame_stride`` dataset frames apart (a
+                  training batch, or a caller keeping its own history).
             generator: optional RNG for the initial noise.
         Returns:
             (B, horizon, A) normalized actions.
         """
-        self._observe(batch)
-        history = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items()}
+        state = batch.get(OBS_STATE)
+        history = batch if state is not None and state.ndim == 3 else self._with_history(self._frame(batch))
         state, cloud = self._history(history)
         return self.inference_model.generate(state, cloud, self.config.num_inference_steps, generator)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
-        """One frame in, one (B, A) normalized action out (receding horizon)."""
+        """One frame in, one (B, A) normalized action out (receding horizon).
+
+        Call it once per control tick: the frame joins the observation history here, and
+        only here, so the history advances once per tick whether or not a chunk is predicted.
+
+        Args:
+            batch: the current frame, normalized: ``observation.state`` (B, S), cloud (B, N, C).
+            generator: optional RNG for the initial noise of a new chunk.
+        Returns:
+            (B, A) normalized action.
+        """
+        frame = self._frame(batch)
         if not self._action_queue:
-            chunk = self.predict_action_chunk(batch, generator)
+            chunk = self.predict_action_chunk(frame, generator)  # sees the history with this frame
             self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
         else:
-            self._observe(batch)
+            self._check_continues(frame)
+        populate_queues(self._queues, frame)
         return self._action_queue.popleft()
 
+    def chunk_inference_spec(self):
+        """LeRobot 0.7's contract with callers of :meth:`predict_action_chunk` alone
+        (``lerobot-policy-server``, ``lerobot-rollout --inference.type=remote`` or ``rtc``).
+
+        They pass the current observation once per chunk, never a history. With
+        ``n_obs_steps=1`` that is all the policy needs: chunks of ``horizon`` actions, the
+        first ``n_action_steps`` executed. With more frames the policy would see the current
+        frame repeated (no motion) instead of the history it was trained on, so it is refused
+        with the reason; LeRobot's default refuses it too, less specifically. Synchronous
+        inference (``select_action`` every tick: ``lerobot-eval``, ``--inference.type=sync``)
+        keeps the history.
+
+        Returns:
+            LeRobot's ``ChunkPolicySpec``.
+        Raises:
+            ValueError: ``n_obs_steps > 1``.
+        """
+        config = self.config
+        if config.n_obs_steps != 1:
+            raise ValueError(
+                f"PointFlowMatch with n_obs_steps={config.n_obs_steps} conditions on its last "
+                f"{config.n_obs_steps} observations, one control tick apart, but chunk serving passes only "
+                "the current observation once per chunk. Use --inference.type=sync (select_action every "
+                "tick), or train with --policy.n_obs_steps=1."
+            )
+        return compat.chunk_policy_spec(config.horizon, config.n_action_steps)
+
     # ------------------------------------------------------------------ helpers
-    def _observe(self, batch: dict[str, Tensor]) -> None:
+    def _frame(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The current frame's state (B, S) and cloud (B, N, C), shapes checked."""
         key = self.config.pointcloud_key
         for k in (OBS_STATE, key):
             if k not in batch:
                 raise KeyError(f"Observation has no '{k}'; its keys are {sorted(batch)}.")
-        check_pointcloud(batch[key], self.config.point_dim, key, ndim=(3,))
+        check_pointcloud(batch[key], self.config.point_dim, key, ndim=(3,), finite=False)
         if batch[OBS_STATE].ndim != 2:
             raise ValueError(f"'{OBS_STATE}' has shape {tuple(batch[OBS_STATE].shape)}, expected (B, S).")
-        populate_queues(self._queues, {OBS_STATE: batch[OBS_STATE], key: batch[key]})
+        return {OBS_STATE: batch[OBS_STATE], key: batch[key]}
+
+    def _with_history(self, frame: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The history ``select_action`` would have after observing ``frame``, without adding it.
+
+        The last ``n_obs_steps - 1`` observed frames, then ``frame``; the oldest repeated when
+        fewer were observed (LeRobot's ``populate_queues`` fills an episode's first step so).
+
+        Args:
+            frame: ``observation.state`` (B, S) and the cloud (B, N, C).
+        Returns:
+            The same keys as (B, n_obs_steps, ...) tensors, oldest first.
+        """
+        self._check_continues(frame)
+        n_obs = self.config.n_obs_steps
+        history = {}
+        for key, value in frame.items():
+            frames = [*(list(self._queues[key])[-(n_obs - 1) :] if n_obs > 1 else []), value]
+            history[key] = torch.stack([frames[0]] * (n_obs - len(frames)) + frames, dim=1)
+        return history
+
+    def _check_continues(self, frame: dict[str, Tensor]) -> None:
+        """Refuse a frame whose shapes (batch size, points) differ from the history's."""
+        for key, value in frame.items():
+            queue = self._queues[key]
+            if queue and queue[-1].shape != value.shape:
+                raise ValueError(
+                    f"'{key}' has shape {tuple(value.shape)} but the observation history holds "
+                    f"{tuple(queue[-1].shape)}: call policy.reset() at the start of every episode."
+                )
 
     def _history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """Validated (B, T, S) state and (B, T, N, C) cloud from a history batch."""
+        """(B, T, S) state and (B, T, N, C) cloud from a history batch, shapes checked.
+
+        No value is scanned (NaN, infinity): the pre-processor refused those, and a scan here
+        would sync the device on every training step.
+        """
         key, n_obs = self.config.pointcloud_key, self.config.n_obs_steps
         for k in (OBS_STATE, key):
             if k not in batch:
@@ -240,14 +340,12 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
                 f"'{OBS_STATE}' has shape {tuple(state.shape)}, expected (B, n_obs_steps, S) = "
                 f"(B, {n_obs}, {state_dim})."
             )
-        check_pointcloud(cloud, self.config.point_dim, key, ndim=(4,))
+        check_pointcloud(cloud, self.config.point_dim, key, ndim=(4,), finite=False)
         if cloud.shape[:2] != state.shape[:2]:
             raise ValueError(
                 f"'{key}' has shape {tuple(cloud.shape)} but '{OBS_STATE}' has {tuple(state.shape)}: "
                 "batch and time dimensions must match."
             )
-        if not bool(torch.isfinite(state).all()):
-            raise ValueError(f"'{OBS_STATE}' contains NaN or infinite values.")
         return state, cloud
 
     @classmethod
@@ -255,10 +353,17 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
         """Load weights, failing loudly on a mismatch (LeRobot only logs missing keys).
 
         A checkpoint without EMA weights seeds the EMA from the trained weights; EMA weights
-        are ignored when EMA is switched off.
+        are ignored when EMA is switched off. Where the policy keeps no EMA because
+        lerobot-train has one (LeRobot 0.7), the EMA weights of a checkpoint saved by the
+        policy's own EMA (0.4.4, 0.6) become the model's, since those are the ones that acted.
         """
         state = safetensors.torch.load_file(model_file, device=map_location)
-        if model.ema_model is None:
+        ema = {k[len("ema_model.") :]: v for k, v in state.items() if k.startswith("ema_model.")}
+        if model.ema_model is None and ema and model.config.use_ema and not compat.POLICY_EMA:
+            logging.info("Loading the policy's own EMA weights of %s as its weights.", model_file)
+            state = {k: v for k, v in state.items() if not k.startswith(("model.", "ema_model."))}
+            state.update({f"model.{k}": v for k, v in ema.items()})
+        elif model.ema_model is None:
             state = {k: v for k, v in state.items() if not k.startswith("ema_model.")}
         elif not any(k.startswith("ema_model.") for k in state):
             logging.warning("Checkpoint has no EMA weights; starting the EMA from the trained weights.")
@@ -284,9 +389,9 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
             objective = model.config.objective
             if resized and objective.type == "cfm_so3" and objective.prediction_type == "sample":
                 hint = (
-                    " cfm_so3 with prediction_type='sample' predicts the clean rotation (rot6d) since "
-                    "2026-12-17; a checkpoint of the older code, whose network output an angular "
-                    "velocity there, must be trained again."
+                    " cfm_so3 with prediction_type='sample' predicts the clean rotation (rot6d); a "
+                    "checkpoint of lerobot-pointflowmatch 0.1.0 from before that change, whose network "
+                    "output an angular velocity there, must be trained again."
                 )
             raise RuntimeError(
                 f"Checkpoint {model_file} does not match this PointFlowMatch config: "

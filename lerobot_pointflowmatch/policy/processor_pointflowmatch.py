@@ -30,8 +30,9 @@ from lerobot.utils.constants import (
 
 from lerobot_pointflowmatch.geometry.layout import GRIPPER
 from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.policy.features import action_layout, model_input_features
 from lerobot_pointflowmatch.processor.config import pointcloud_steps
-from lerobot_pointflowmatch.processor.steps import ActionLayoutStep, StateInputStep
+from lerobot_pointflowmatch.processor.steps import ActionCheckStep, ActionLayoutStep, StateInputStep
 
 
 def widen_small_ranges(
@@ -100,19 +101,23 @@ def make_pointflowmatch_pre_post_processors(
 ]:
     """Build the pipelines.
 
-    Pre-processing: rename keys -> the state as a float32 (B, S) tensor of the policy's width
-    -> add a batch dimension -> move to the device -> the
-    point-cloud steps of ``config.cloud`` (depth to points, bring the cloud to (B, N, C) at
-    the policy's key and reject bad clouds, crop, voxel, outliers, sampling; on the policy's
-    device) -> normalize state, cloud and action (min-max with the dataset's statistics,
-    small ranges widened).
+    Pre-processing: rename keys -> the state as a float32 (B, S) tensor of the policy's width,
+    finite -> a training batch's action chunk of the layout's width, finite -> add a batch
+    dimension -> move to the device -> the point-cloud steps of ``config.cloud`` (depth to
+    points, bring the cloud to (B, N, C) at the policy's key and reject bad clouds, crop, voxel,
+    outliers, sampling; on the policy's device) -> normalize state, cloud and action (min-max
+    with the dataset's statistics, small ranges widened). These are the checks of the inputs:
+    the policy does not scan them again.
 
-    Post-processing: unnormalize the action -> make it valid for its layout (orthonormalize
-    each rot6d block, clip each gripper block to its range, refuse non-finite values) -> move
-    to the CPU.
+    Post-processing: refuse an action not of the layout's width -> unnormalize it -> make it
+    valid for its layout (orthonormalize each rot6d block, clip each gripper block to its range,
+    refuse non-finite values and degenerate rot6d blocks) -> move to the CPU.
+
+    The normalizer works on what the model sees (:func:`model_input_features`: the state and the
+    sampled cloud), never on raw inputs such as depth images.
     """
-    features = {**config.input_features, **config.output_features}
-    layout = config.layout
+    features = {**model_input_features(config), **config.output_features}
+    layout = action_layout(config)
     if dataset_stats is not None:
         dataset_stats = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()}
     grippers = gripper_ranges(config, dataset_stats)
@@ -123,14 +128,17 @@ def make_pointflowmatch_pre_post_processors(
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
         StateInputStep(key=OBS_STATE, state_dim=config.input_features[OBS_STATE].shape[0]),
+        # Before the device step, so that checking a training chunk costs no device sync.
+        ActionCheckStep(layout=layout.spec()),
         AddBatchDimensionProcessorStep(),
         DeviceProcessorStep(device=config.device),
-        *pointcloud_steps(config.cloud, config.pointcloud_key, config.use_color),
+        *pointcloud_steps(config.cloud, config.pointcloud_key, config.use_color, config.input_features),
         NormalizerProcessorStep(
             features=features, norm_map=config.normalization_mapping, stats=dataset_stats
         ),
     ]
     output_steps = [
+        ActionCheckStep(layout=layout.spec(), check_finite=False),  # ActionLayoutStep checks values
         UnnormalizerProcessorStep(
             features=config.output_features, norm_map=config.normalization_mapping, stats=dataset_stats
         ),
@@ -153,9 +161,9 @@ def make_pointflowmatch_pre_post_processors(
 def gripper_ranges(
     config: PointFlowMatchConfig, stats: dict[str, dict[str, Any]] | None
 ) -> list[tuple[float, float]]:
-    """The (low, high) each gripper block of ``config.layout`` is clipped to: ``config.gripper_range``
+    """The (low, high) each gripper block of the action layout is clipped to: ``config.gripper_range``
     when set, else the range the demos span (the action statistics), else no clipping."""
-    blocks = config.layout.of_kind(GRIPPER)
+    blocks = action_layout(config).of_kind(GRIPPER)
     if config.gripper_range is not None:
         return [tuple(map(float, config.gripper_range))] * len(blocks)
     entry = (stats or {}).get(ACTION, {})

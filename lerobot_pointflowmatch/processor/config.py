@@ -3,16 +3,25 @@
 ``PointFlowMatchConfig.cloud`` holds a :class:`PointCloudProcessingConfig`; the policy's
 pre-processor is built from it (:func:`pointcloud_steps`), saved with every checkpoint and
 reloaded by lerobot-eval, so training and evaluation run the same steps with the same
-parameters. On the command line: ``--policy.cloud.voxel_size=0.01``; cameras (a list)
-are easiest in a JSON config file.
+parameters. On the command line: ``--policy.cloud.voxel_size=0.01``; the cameras come from a
+calibration file (``--policy.cloud.calibration=calibration.json``) or, as a list, from a JSON
+config file.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import logging
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
+from lerobot.configs.types import PolicyFeature
 from lerobot.processor import ProcessorStep
 
+from lerobot_pointflowmatch.calibration.calibration_file import (
+    Calibration,
+    CalibrationFileError,
+    load_calibration,
+)
 from lerobot_pointflowmatch.geometry.pointcloud import SAMPLING_MODES
 from lerobot_pointflowmatch.processor.pointcloud_steps import (
     DepthCamera,
@@ -37,6 +46,15 @@ class PointCloudProcessingConfig:
         cameras: depth cameras to build the cloud from (see
             :class:`~lerobot_pointflowmatch.processor.pointcloud_steps.DepthCamera`); empty:
             the observation carries a cloud.
+        calibration: path of a camera-calibration file
+            (:mod:`~lerobot_pointflowmatch.calibration.calibration_file`, written by
+            ``pfm-calibrate`` or a robot of this package) to fill ``cameras`` from, when they are
+            not given: camera ``<name>`` reads ``observation.images.<name>_depth`` (colour:
+            ``observation.images.<name>``, LeRobot's keys for a robot's camera), with the file's
+            intrinsics and pose, and ``depth_scale`` becomes the file's depth unit. Read when the
+            config is built; the cameras are then saved in the checkpoint's ``config.json``, so a
+            checkpoint does not need the file (given ``cameras`` win over it, with a warning
+            when the file differs).
         depth_scale: metres per depth unit (1 for metres, 0.001 for millimetres).
         max_depth: metres; farther depth returns are dropped.
         min_depth: metres; depth returns this near or nearer are dropped. For depth that
@@ -57,6 +75,7 @@ class PointCloudProcessingConfig:
     """
 
     cameras: list[DepthCamera] = field(default_factory=list)
+    calibration: str | None = None
     depth_scale: float = 1.0
     max_depth: float | None = None
     min_depth: float | None = None
@@ -73,10 +92,46 @@ class PointCloudProcessingConfig:
 
     def __post_init__(self) -> None:
         self.cameras = [c if isinstance(c, DepthCamera) else DepthCamera(**c) for c in self.cameras]
+        # A bad file is one of problems(), raised by the policy's config with the others: an
+        # error raised here, inside LeRobot's parser, would lose its message.
+        self._calibration_problem: str | None = None
+        if self.calibration is not None:
+            try:
+                self._apply_calibration(self.calibration)
+            except CalibrationFileError as error:
+                self._calibration_problem = f"cloud.calibration: {error}"
+
+    def _apply_calibration(self, path: str) -> None:
+        """Fill ``cameras`` and ``depth_scale`` from the calibration file at ``path``."""
+        if self.cameras and not Path(path).is_file():
+            return  # a checkpoint's config.json, loaded where the file is not: its cameras hold it
+        calibration = load_calibration(path)
+        cameras = calibration_cameras(calibration)
+        units = sorted({camera.depth_unit_m for camera in calibration.cameras.values()})
+        if len(units) > 1:
+            raise CalibrationFileError(
+                f"{path}: its cameras' depth units differ ({units} m); one cloud.depth_scale serves all "
+                "cameras, so store their depth in one unit."
+            )
+        if self.cameras:
+            if self.cameras != cameras:
+                logging.warning(
+                    "cloud.cameras are given and differ from the calibration file %s; using cloud.cameras "
+                    "(a checkpoint keeps the calibration it was trained with).",
+                    path,
+                )
+            return
+        if self.depth_scale not in (1.0, units[0]):
+            raise CalibrationFileError(
+                f"{path} stores depth in units of {units[0]} m but cloud.depth_scale={self.depth_scale}; "
+                "leave cloud.depth_scale unset to take the file's."
+            )
+        self.cameras = cameras
+        self.depth_scale = units[0]
 
     def problems(self) -> list[str]:
         """What is wrong with this configuration, each as a sentence saying what to change."""
-        out = []
+        out = [self._calibration_problem] if self._calibration_problem else []
         if (self.crop_low is None) != (self.crop_high is None):
             out.append("cloud.crop_low and cloud.crop_high go together: give both or neither.")
         elif self.crop_low is not None:
@@ -129,18 +184,51 @@ class PointCloudProcessingConfig:
         return out
 
 
-def pointcloud_steps(config: PointCloudProcessingConfig, key: str, use_color: bool) -> list[ProcessorStep]:
+def calibration_cameras(calibration: Calibration) -> list[DepthCamera]:
+    """The depth cameras of a calibration file, in its order, under LeRobot's keys for a robot's
+    camera ``<name>``: depth ``observation.images.<name>_depth``, colour ``observation.images.<name>``."""
+    return [
+        DepthCamera(
+            depth_key=f"observation.images.{name}_depth",
+            intrinsics=camera.intrinsics.tolist(),
+            cam_to_world=camera.cam_to_frame.tolist(),
+            color_key=f"observation.images.{name}",
+        )
+        for name, camera in calibration.cameras.items()
+    ]
+
+
+def is_channel_first_depth(feature: PolicyFeature | None) -> bool:
+    """Whether a depth input feature is LeRobot 0.6+'s depth image, (1, H, W) per frame."""
+    return feature is not None and len(feature.shape) == 3 and feature.shape[0] == 1
+
+
+def pointcloud_steps(
+    config: PointCloudProcessingConfig,
+    key: str,
+    use_color: bool,
+    input_features: dict[str, PolicyFeature] | None = None,
+) -> list[ProcessorStep]:
     """The pre-processor's point-cloud steps, in order.
 
     depth to points (with cameras) -> bring the cloud to ``key`` and check it -> crop ->
     voxel downsample -> outlier removal -> sample to ``num_points``; the optional ones only
-    when configured.
+    when configured. A camera whose depth is a (1, H, W) feature in ``input_features`` (the
+    policy's, from the dataset) reads its depth with ``depth_channel`` on; ``config`` itself is
+    left as it is.
     """
     steps: list[ProcessorStep] = []
     if config.cameras:
+        features = input_features or {}
+        cameras = [
+            replace(c, depth_channel=True)
+            if not c.depth_channel and is_channel_first_depth(features.get(c.depth_key))
+            else c
+            for c in config.cameras
+        ]
         steps.append(
             DepthToPointCloudStep(
-                cameras=list(config.cameras),
+                cameras=cameras,
                 depth_scale=config.depth_scale,
                 max_depth=config.max_depth,
                 min_depth=config.min_depth,

@@ -159,8 +159,9 @@ class DepthCamera:
         color_key: observation key of its RGB image, (..., H, W, 3) or (..., 3, H, W), uint8
             or float in [0, 1]; needed for every camera when the step keeps colour.
         depth_channel: the depth carries a channel dim of size 1 before (H, W), as LeRobot
-            0.6+ depth image features do ((1, H, W) per frame, ``is_depth_map``). The policy
-            config sets it when the dataset's feature has that shape.
+            0.6+ depth image features do ((1, H, W) per frame, ``is_depth_map``). The policy's
+            pre-processor sets it on its own step when the policy's input feature for
+            ``depth_key`` has that shape (:func:`~lerobot_pointflowmatch.processor.config.pointcloud_steps`).
     """
 
     depth_key: str
@@ -254,6 +255,12 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                     f"{lead}: every camera needs the same batch/time layout."
                 )
             h, w = depth.shape[-2:]
+            if h == 0 or w == 0:
+                # Caught here: the reshape below cannot infer the batch of a 0-pixel image.
+                raise pc.EmptyPointCloudError(
+                    f"depth to points: camera '{camera.depth_key}' gave an empty depth image (shape "
+                    f"{tuple(observation[camera.depth_key].shape)}, {h} x {w} pixels)."
+                )
             depth = depth.reshape(-1, 1, h, w).to(torch.float32) * self.depth_scale
             batch = depth.shape[0]
             intrinsics = self._matrix(observation, camera.intrinsics, camera.intrinsics_key, 3, batch, camera)

@@ -7,13 +7,19 @@ from typing import Any
 
 import torch
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
-from lerobot.processor import ObservationProcessorStep, PolicyActionProcessorStep, ProcessorStepRegistry
+from lerobot.processor import (
+    EnvTransition,
+    ObservationProcessorStep,
+    PolicyActionProcessorStep,
+    ProcessorStepRegistry,
+    TransitionKey,
+)
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
 from lerobot_pointflowmatch.geometry.layout import GRIPPER, ROT6D, ActionLayout
 from lerobot_pointflowmatch.geometry.pointcloud import finite_points
-from lerobot_pointflowmatch.geometry.rotations import orthonormalize_rot6d
+from lerobot_pointflowmatch.geometry.rotations import degenerate_rot6d, orthonormalize_rot6d
 from lerobot_pointflowmatch.processor.checks import check_pointcloud
 
 OBS_POINTCLOUD = "observation.pointcloud"  # the policy's default cloud key (datasets store it there)
@@ -101,9 +107,11 @@ class StateInputStep(PassFeatures, ObservationProcessorStep):
     """Bring the robot state to a float32 tensor of the policy's width, before anything else.
 
     Accepts numpy arrays and tensors of any float dtype (float64 from numpy, float16), with or
-    without a batch dimension: (S,) gets one. A state of the wrong width is a ValueError that
-    names the key, the expected and the received shape (instead of a size mismatch deep in
-    the normalizer).
+    without a batch dimension: (S,) gets one; training batches are (B, T, S). A state of the
+    wrong width is a ValueError that names the key, the expected and the received shape
+    (instead of a size mismatch deep in the normalizer), and so is a NaN or infinite value:
+    this is the one check of the state, since the policy's ``forward`` and ``select_action``
+    do not scan their inputs again (a device sync per step on a GPU).
 
     Attributes:
         key: the state's observation key.
@@ -124,6 +132,12 @@ class StateInputStep(PassFeatures, ObservationProcessorStep):
                 f"'{self.key}' has shape {tuple(state.shape)}; the policy expects ({self.state_dim},) per "
                 f"frame (optionally batched: (B, {self.state_dim}))."
             )
+        if state.is_floating_point() and not bool(torch.isfinite(state).all()):
+            bad = int((~torch.isfinite(state)).any(-1).sum())
+            raise ValueError(
+                f"'{self.key}' has NaN or infinite values ({bad} of {state[..., 0].numel()} frames, shape "
+                f"{tuple(state.shape)})."
+            )
         if state.ndim == 1:
             state = state.unsqueeze(0)
         observation = dict(observation)
@@ -134,6 +148,59 @@ class StateInputStep(PassFeatures, ObservationProcessorStep):
         return {"key": self.key, "state_dim": self.state_dim}
 
 
+def describe_layout(layout: ActionLayout) -> str:
+    """``'xyz:3, rot6d, gripper' (10 wide: xyz 3 + rot6d 6 + gripper 1)``, for messages."""
+    widths = " + ".join(f"{b.name} {b.width}" for b in layout.blocks)
+    return f"'{layout}' ({layout.dim} wide: {widths})"
+
+
+@ProcessorStepRegistry.register(name="pointflowmatch_action_check")
+@dataclass
+class ActionCheckStep(PassFeatures, PolicyActionProcessorStep):
+    """Refuse actions that do not fit the policy's layout before anything computes with them.
+
+    First in the post-processor (the policy's (B, A) or (B, H, A) output, before LeRobot's
+    unnormalizer) and before the device step in the pre-processor (a training batch's (B, H, A)
+    chunk): an action whose last dimension is not the layout's width is a ValueError naming the
+    layout's blocks and width, instead of LeRobot's "The size of tensor a (9) must match ..."
+    from the (un)normalizer. Transitions without an action (inference) pass.
+
+    Attributes:
+        layout: the action layout's spelling, e.g. "xyz:3, rot6d, gripper".
+        check_finite: also refuse NaN or infinite values (the pre-processor's check of the
+            training actions; the post-processor's :class:`ActionLayoutStep` checks its output).
+    """
+
+    layout: str
+    check_finite: bool = True
+
+    def __post_init__(self) -> None:
+        self._layout = ActionLayout.parse(self.layout)
+
+    def __call__(self, transition: EnvTransition) -> EnvTransition:
+        if transition.get(TransitionKey.ACTION) is None:
+            return transition
+        return super().__call__(transition)
+
+    def action(self, action: Tensor) -> Tensor:
+        action = torch.as_tensor(action)
+        if action.ndim == 0 or action.shape[-1] != self._layout.dim:
+            raise ValueError(
+                f"'action' has shape {tuple(action.shape)}; the policy's actions have the layout "
+                f"{describe_layout(self._layout)}, so the last dimension must be {self._layout.dim}."
+            )
+        if self.check_finite and action.is_floating_point() and not bool(torch.isfinite(action).all()):
+            bad = int((~torch.isfinite(action)).any(-1).sum())
+            raise ValueError(
+                f"'action' has NaN or infinite values ({bad} of {action[..., 0].numel()} actions, shape "
+                f"{tuple(action.shape)})."
+            )
+        return action
+
+    def get_config(self) -> dict[str, Any]:
+        return {"layout": self.layout, "check_finite": self.check_finite}
+
+
 @ProcessorStepRegistry.register(name="pointflowmatch_action_layout")
 @dataclass
 class ActionLayoutStep(PassFeatures, PolicyActionProcessorStep):
@@ -142,7 +209,11 @@ class ActionLayoutStep(PassFeatures, PolicyActionProcessorStep):
     Each rot6d block is Gram-Schmidt orthonormalized (the network regresses it in Euclidean
     space, or it drifts by float error on SO(3)) and each gripper block is clipped to its
     range; Euclidean blocks pass as they are. Every action must be finite: a NaN or infinite
-    value is a ValueError, never a robot command. Works on (..., A).
+    value is a ValueError, never a robot command. So is a rot6d block that Gram-Schmidt cannot
+    make a rotation of (a 3-vector (nearly) zero, or the two (nearly) parallel: see
+    :func:`~lerobot_pointflowmatch.geometry.rotations.degenerate_rot6d`): no rotation could be
+    the one meant, and any fixed choice (the identity) could swing the tool around. Works on
+    (..., A).
 
     Attributes:
         layout: the action layout's spelling, e.g. "xyz:3, rot6d, gripper".
@@ -173,6 +244,15 @@ class ActionLayoutStep(PassFeatures, PolicyActionProcessorStep):
                 f"'action' has NaN or infinite values ({int((~torch.isfinite(action)).any(-1).sum())} of "
                 f"{action[..., 0].numel()} actions); no robot command is made from it."
             )
+        for block in self._layout.of_kind(ROT6D):
+            degenerate = degenerate_rot6d(action[..., block.dims])
+            if bool(degenerate.any()):
+                raise ValueError(
+                    f"'action' block '{block.name}' (rot6d, dims {block.start}..{block.start + 5}) is not a "
+                    f"rotation in {int(degenerate.sum())} of {degenerate.numel()} actions: a 3-vector is "
+                    "(nearly) zero or the two are (nearly) parallel, so no rotation can be made of it; no "
+                    "robot command is made from it."
+                )
         out = action.clone()
         for dims in self._layout.dims_of(ROT6D):
             out[..., dims] = orthonormalize_rot6d(action[..., dims])

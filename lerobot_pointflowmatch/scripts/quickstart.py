@@ -1,7 +1,8 @@
 """``pfm-quickstart``: the main job on the embedded defaults, end to end on the CPU.
 
 1. record scripted-expert demos of a simulated Panda task (``pfm-record``),
-2. train PointFlowMatch on them with ``lerobot-train`` (the CPU preset: the config defaults),
+2. train PointFlowMatch on them with ``lerobot-train`` (the CPU preset: the config defaults;
+   the EMA of the weights is lerobot-train's on LeRobot 0.7, see :func:`ema_flags`),
 3. evaluate the checkpoint with ``lerobot-eval`` in the simulator, on episode seeds not used
    for the demos,
 4. print the success rate and where the dataset, checkpoint, videos and logs are.
@@ -48,6 +49,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--num-inference-steps", type=int, default=None, help="k at evaluation")
     parser.add_argument("--seed", type=int, default=0)
     return parser
+
+
+def ema_flags(overrides: list[str]) -> list[str]:
+    """lerobot-train's flags for the policy's EMA settings, ``--policy.use_ema`` and
+    ``--policy.ema_half_life_steps`` among ``overrides`` or their defaults: on LeRobot 0.7 they
+    turn on lerobot-train's EMA with the same half-life (:func:`compat.ema_train_flags`), on
+    0.4.4 and 0.6 the policy averages its weights itself."""
+    from lerobot_pointflowmatch import compat
+    from lerobot_pointflowmatch.policy.configuration_pointflowmatch import PointFlowMatchConfig
+
+    given = dict(o[len("--policy.") :].split("=", 1) for o in overrides if "=" in o)
+    use_ema = given.get("use_ema", str(PointFlowMatchConfig.use_ema)).lower() not in ("false", "0", "no")
+    half_life = float(given.get("ema_half_life_steps", PointFlowMatchConfig.ema_half_life_steps))
+    return compat.ema_train_flags(use_ema, half_life)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -101,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
             f"--num_workers={args.num_workers}",
             f"--seed={args.seed}",
             *compat.train_cli_flags(),
+            *ema_flags(overrides),
             f"--output_dir={train_dir}",
             *overrides,
         ],
@@ -109,7 +125,8 @@ def main(argv: list[str] | None = None) -> None:
         cli.train_progress,
     )
     train_seconds = time.perf_counter() - train_start
-    checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+    # pretrained_model_ema/ where lerobot-train kept the EMA (LeRobot 0.7), else pretrained_model/.
+    checkpoint = compat.inference_model_dir(train_dir / "checkpoints" / "last")
 
     cli.step(
         f"3/3 evaluating with lerobot-eval on {args.eval_episodes} new episodes (log: {run_dir / 'eval.log'})"

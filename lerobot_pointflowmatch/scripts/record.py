@@ -17,6 +17,7 @@ from pathlib import Path
 
 from lerobot_pointflowmatch.envs.cloud_settings import TABLE_CLEARANCE, add_cloud_arguments, cloud_from_args
 from lerobot_pointflowmatch.envs.suites import SUITES
+from lerobot_pointflowmatch.errors import ConfigError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         args.task = SUITES[args.suite].check_task(args.task)  # names the suite's tasks
         kwargs = env_kwargs(args)
-    except ValueError as error:  # CloudSettings names the bad field
+    except (ValueError, ConfigError) as error:  # the suite names its tasks, CloudSettings the bad field
         parser.error(str(error))
     import datasets
 

@@ -20,13 +20,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_pointflowmatch.benchmarking.runner import count_successes
 from lerobot_pointflowmatch.envs.panda.scene import ROBOT_CONTYPE, SceneConfig
 from lerobot_pointflowmatch.envs.panda.sim import TaskSim
 from lerobot_pointflowmatch.envs.panda.tasks import TASKS, make_task
 from lerobot_pointflowmatch.envs.panda.tasks import articulated as declare
 from lerobot_pointflowmatch.envs.panda.tasks.base import WaypointExpert
 from lerobot_pointflowmatch.envs.rendering import camera_extrinsics, camera_intrinsics
+from lerobot_pointflowmatch.envs.rollouts import count_successes
 from lerobot_pointflowmatch.envs.suites import get_suite
 from lerobot_pointflowmatch.geometry.rotations import matrix_to_rot6d_np, random_rotation_np
 

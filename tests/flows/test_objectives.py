@@ -11,6 +11,7 @@ import torch
 from policy_helpers import build, episode_samples, tiny_config
 
 from lerobot_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import (
     DDIM,
     SO3CFM,
@@ -348,7 +349,7 @@ def test_untrained_sample_is_finite_with_valid_rotations(objective, k):
     ],
 )
 def test_invalid_objective_fields_say_what_to_change(changes, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ConfigError, match=message):
         PointFlowMatchConfig(**changes)
 
 

@@ -11,6 +11,7 @@ import torch
 from policy_helpers import build, episode_samples, tiny_config, train
 
 from lerobot_pointflowmatch import PointFlowMatchConfig
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import FlowObjective, ObjectiveConfig, objective_configs, objectives_table
 
 
@@ -55,7 +56,7 @@ def test_a_new_objective_needs_no_edit_elsewhere(registered):
         PointFlowMatchConfig, args=[f"--objective.type={registered}", "--objective.scale=2.0"]
     )
     assert isinstance(parsed.objective, RegressionConfig) and parsed.objective.scale == 2.0
-    with pytest.raises(ValueError, match="objective.scale=-1 must be > 0"):
+    with pytest.raises(ConfigError, match="objective.scale=-1 must be > 0"):
         PointFlowMatchConfig(objective=RegressionConfig(scale=-1))
 
     config = tiny_config(objective=registered)

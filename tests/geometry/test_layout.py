@@ -8,6 +8,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from policy_helpers import tiny_config
 
 from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import SO3CFMConfig
 from lerobot_pointflowmatch.geometry.layout import (
     EE_LAYOUT,
@@ -118,8 +119,9 @@ def joint_config(action_dim: int = 6, **overrides) -> PointFlowMatchConfig:
 def test_an_undeclared_layout_is_all_euclidean():
     config = joint_config()
     config.validate_features()
-    assert config.action_layout == "action:6"
+    assert config.action_layout == ""  # validate_features only checks
     policy = PointFlowMatchPolicy(config)
+    assert config.action_layout == "action:6"  # resolved when the policy is built, saved with it
     assert policy.model.velocity_net.final[-1].out_channels == 6
 
 
@@ -130,12 +132,12 @@ def test_layout_widths_must_add_up_to_the_action():
 
 
 def test_a_bad_layout_is_a_config_time_error():
-    with pytest.raises(ValueError, match="action_layout='q:quat'"):
+    with pytest.raises(ConfigError, match="action_layout='q:quat'"):
         PointFlowMatchConfig(action_layout="q:quat")
 
 
 def test_cfm_so3_refuses_a_layout_without_rotations():
-    with pytest.raises(ValueError, match="cfm_so3 flows the rot6d blocks .* 'joints:6' has none"):
+    with pytest.raises(ConfigError, match="cfm_so3 flows the rot6d blocks .* 'joints:6' has none"):
         PointFlowMatchConfig(objective="cfm_so3", action_layout="joints:6")
     config = joint_config(objective="cfm_so3")  # undeclared: all Euclidean, found when the features are
     with pytest.raises(ValueError, match="'action:6' has none"):

@@ -1,6 +1,7 @@
 import pytest
 import torch
 
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows.cfm import CFMConfig, EuclideanCFM
 from lerobot_pointflowmatch.flows.schedules import integration_times
 from lerobot_pointflowmatch.models.pointnet import PointNetEncoder
@@ -108,5 +109,5 @@ def test_cfm_sample_prediction_is_the_same_flow():
         torch.testing.assert_close(sample, target.expand(2, -1, -1), atol=1e-5, rtol=0)
     zero = objective.loss(lambda x, t, c: torch.zeros_like(x), target.expand(3, -1, -1), torch.zeros(3, 1))
     torch.testing.assert_close(zero, (target**2).expand(3, -1, -1))
-    with pytest.raises(ValueError, match="objective.prediction_type='epsilon' is unknown"):
+    with pytest.raises(ConfigError, match="objective.prediction_type='epsilon' is unknown"):
         EuclideanCFM(CFMConfig(prediction_type="epsilon"))

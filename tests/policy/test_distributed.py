@@ -1,7 +1,8 @@
 """Multi-process training: `accelerate launch` of lerobot-train with two CPU processes (DDP over gloo).
 
 The same command trains on GPUs with `--num_processes=<GPUs>` and on several machines with
-`--num_machines`, `--machine_rank` and `--main_process_ip` (see README, "Distributed training").
+`--num_machines`, `--machine_rank` and `--main_process_ip` (see
+docs/lerobot_versions.md#distributed-training).
 """
 
 from __future__ import annotations
@@ -43,6 +44,15 @@ def weights(model_dir: Path) -> dict[str, torch.Tensor]:
     return safetensors.torch.load_file(model_dir / "model.safetensors")
 
 
+def ema_updates(checkpoint: Path) -> int:
+    """Optimizer steps the checkpoint's EMA averaged: the policy's own counter (LeRobot 0.4.4,
+    0.6) or that of lerobot-train's EMA (0.7)."""
+    if compat.POLICY_EMA:
+        return int(weights(checkpoint / "pretrained_model")["ema_num_updates"])
+    with safetensors.safe_open(checkpoint / "training_state" / "ema_state.safetensors", "pt") as file:
+        return int(file.metadata()["num_updates"])
+
+
 def test_two_processes_train_checkpoint_and_resume(tmp_path):
     root = tmp_path / "reach"
     write_synthetic_dataset(root, num_episodes=4, n_points=64, seed=0)
@@ -57,6 +67,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
             "--log_freq=6",
             "--num_workers=0",
             *compat.train_cli_flags(),
+            *compat.ema_train_flags(),
             f"--output_dir={out}",
         ],
         cwd=tmp_path,
@@ -66,7 +77,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
     assert re.search(two_processes, log), "did not run two processes"
     checkpoints = out / "checkpoints"
     first = weights(checkpoints / "000012" / "pretrained_model")
-    assert int(first["ema_num_updates"]) == 12  # EMA updated once per optimizer step, not per process
+    assert ema_updates(checkpoints / "000012") == 12  # once per optimizer step, not per process
 
     log = accelerate_train(
         [
@@ -78,7 +89,7 @@ def test_two_processes_train_checkpoint_and_resume(tmp_path):
     )
     assert re.search(two_processes, log)
     resumed = weights(checkpoints / "000018" / "pretrained_model")
-    assert int(resumed["ema_num_updates"]) == 18
+    assert ema_updates(checkpoints / "000018") == 18
     assert resumed.keys() == first.keys()
     changed = [k for k in first if first[k].is_floating_point() and not torch.equal(first[k], resumed[k])]
     assert len(changed) > len(first) // 2  # training went on from the checkpoint

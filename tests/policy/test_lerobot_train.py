@@ -12,7 +12,6 @@ from policy_helpers import run_cli
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy type for loading below)
 from lerobot_pointflowmatch import compat
-from lerobot_pointflowmatch.benchmarking.budgets import PARAMETRIZATIONS
 from lerobot_pointflowmatch.data.synthetic import write_synthetic_dataset
 
 pytestmark = pytest.mark.slow
@@ -31,9 +30,16 @@ def run_train(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return run_cli(["lerobot-train", *args], cwd)
 
 
-# Each objective under both of its parametrizations (the benchmark's axis): the paper's and the
-# clean chunk.
-PARAMETRIZED = [(o, p) for o, predictions in PARAMETRIZATIONS.items() for p in predictions]
+# Each objective under the two parametrizations the benchmark compares: the paper's (CFM and CFM on
+# SO(3) predict the velocity, DDIM the noise) and the clean chunk.
+PARAMETRIZED = [
+    ("cfm", "velocity"),
+    ("cfm", "sample"),
+    ("ddim", "epsilon"),
+    ("ddim", "sample"),
+    ("cfm_so3", "velocity"),
+    ("cfm_so3", "sample"),
+]
 
 
 @pytest.mark.parametrize("objective, prediction", PARAMETRIZED)
@@ -56,6 +62,7 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
             "--log_freq=10",
             "--num_workers=0",
             *compat.train_cli_flags(),
+            *compat.ema_train_flags(),
             f"--output_dir={out}",
         ],
         cwd=tmp_path,
@@ -76,8 +83,17 @@ def test_lerobot_train_discovers_trains_and_checkpoints(dataset_root, tmp_path, 
 
     from lerobot_pointflowmatch import PointFlowMatchPolicy
 
-    policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
-    assert int(policy.ema_num_updates) == 20
+    if compat.POLICY_EMA:
+        policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
+        assert int(policy.ema_num_updates) == 20
+    else:  # LeRobot 0.7: lerobot-train's EMA, whose weights act from pretrained_model_ema/
+        live = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
+        model_dir = compat.inference_model_dir(model_dir.parent)
+        assert model_dir.name == "pretrained_model_ema"
+        policy = PointFlowMatchPolicy.from_pretrained(model_dir).eval()
+        assert policy.ema_model is None and int(policy.ema_num_updates) == 0
+        pairs = zip(policy.parameters(), live.parameters(), strict=True)
+        assert any(not torch.equal(ema, weight) for ema, weight in pairs)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
     if objective == "cfm_so3":
         # lerobot-train built the normalizer with identity statistics on rot6d, and saved them.

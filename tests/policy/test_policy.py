@@ -9,7 +9,8 @@ import pytest
 import torch
 from policy_helpers import N_POINTS, build, episode_samples, tiny_config, train
 
-from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
+from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy, compat
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import CFMConfig, SO3CFMConfig
 from lerobot_pointflowmatch.geometry.rotations import rot6d_to_matrix
 
@@ -167,14 +168,181 @@ def _load_with(path, **changes):
     return PointFlowMatchPolicy.from_pretrained(path)
 
 
-def test_ema_tracks_the_trained_weights(trained):
-    policy, *_ = trained
+KEYS = ("observation.state", "observation.pointcloud", "action")
+
+
+@pytest.fixture
+def own_ema(monkeypatch):
+    """The policy keeps its own EMA, as on LeRobot 0.4.4 and 0.6 (on 0.7 lerobot-train's is the EMA)."""
+    monkeypatch.setattr(compat, "POLICY_EMA", True)
+
+
+def trained_with_own_ema(steps: int = 5):
+    config = tiny_config(n_action_steps=2)
+    samples = episode_samples(range(2), config)
+    policy, pre, post = build(config, samples)
+    processed = pre({k: samples[k] for k in KEYS})
+    train(policy, {k: processed[k] for k in KEYS}, steps=steps, batch_size=8)
+    return policy, pre, post, samples
+
+
+def test_ema_tracks_the_trained_weights(own_ema):
+    policy, *_ = trained_with_own_ema()
     assert int(policy.ema_num_updates) == 5
     ema = torch.cat([p.flatten() for p in policy.ema_model.parameters()])
     raw = torch.cat([p.flatten() for p in policy.model.parameters()])
     assert not torch.equal(ema, raw)
     assert all(not p.requires_grad for p in policy.ema_model.parameters())
     assert {id(p) for p in policy.get_optim_params()} == {id(p) for p in policy.model.parameters()}
+
+
+def test_where_lerobot_train_keeps_the_ema_a_checkpoint_of_the_policys_own_ema_acts_with_it(
+    own_ema, monkeypatch, tmp_path
+):
+    """LeRobot 0.7: the policy keeps no EMA, and a checkpoint saved by its own EMA (0.4.4, 0.6)
+    loads its EMA weights as the weights: the ones that acted when it was saved."""
+    policy, pre, post, samples = trained_with_own_ema()
+    policy.save_pretrained(tmp_path)
+    expected = rollout(policy, pre, post, samples, seed=3)
+    monkeypatch.setattr(compat, "POLICY_EMA", False)
+    loaded = PointFlowMatchPolicy.from_pretrained(tmp_path).eval()
+    assert loaded.ema_model is None
+    for (name, param), ema in zip(
+        loaded.model.named_parameters(), policy.ema_model.parameters(), strict=True
+    ):
+        torch.testing.assert_close(param, ema, atol=0, rtol=0, msg=name)
+    torch.testing.assert_close(rollout(loaded, pre, post, samples, seed=3), expected, atol=0, rtol=0)
+
+
+def test_on_lerobot_07_the_policy_keeps_no_ema_of_its_own(monkeypatch):
+    monkeypatch.setattr(compat, "POLICY_EMA", False)
+    policy = PointFlowMatchPolicy(tiny_config())
+    assert policy.ema_model is None and policy.inference_model is policy.model
+    policy.update()  # lerobot-train still calls it: nothing to do
+    assert int(policy.ema_num_updates) == 0
+
+
+def test_lerobot_07_ema_flags_give_the_policys_schedule():
+    """LeRobot 0.7's warmup EMA with compat.ema_train_flags is the policy's own schedule
+    min(2 ** (-1 / half_life), (1 + n) / (10 + n)), one update later."""
+    if compat.LINE != "0.7":
+        assert compat.ema_train_flags(True, 200) == []
+        return
+    from dataclasses import make_dataclass
+
+    import draccus
+    from lerobot.optim import EMAConfig
+
+    Train = make_dataclass("Train", [("ema", EMAConfig | None, None)])  # TrainPipelineConfig's field
+    assert compat.ema_train_flags(False, 200) == []
+    config = draccus.parse(Train, args=compat.ema_train_flags(True, 200)).ema
+    cap = 0.5 ** (1 / 200)
+    for n in range(0, 5000, 7):
+        ours = min(cap, (1 + n) / (10 + n))
+        assert config.get_decay(n + 2) == pytest.approx(ours, abs=1e-12), n
+
+
+# ------------------------------------------------------------ observation history
+def test_predict_action_chunk_leaves_the_history_as_it_is(trained):
+    """LeRobot 0.7's remote and RTC inference call predict_action_chunk directly, once per
+    chunk: it must not advance the history (that is select_action's, once per tick)."""
+    policy, pre, post, samples = trained
+    policy.reset()
+    obs = pre(frame(samples, 0))
+    chunks = []
+    for _ in range(2):
+        torch.manual_seed(0)
+        chunks.append(policy.predict_action_chunk(obs))
+        assert all(len(q) == 0 for q in policy._queues.values())
+    torch.testing.assert_close(chunks[0], chunks[1], atol=0, rtol=0)
+    # The same after a few ticks: the history select_action built is kept untouched.
+    for i in range(3):
+        policy.select_action(pre(frame(samples, i)))
+    before = {k: [t.clone() for t in q] for k, q in policy._queues.items()}
+    nxt = pre(frame(samples, 3))
+    chunks = []
+    for _ in range(2):
+        torch.manual_seed(1)
+        chunks.append(policy.predict_action_chunk(nxt))
+        for k, q in policy._queues.items():
+            assert len(q) == len(before[k]) and all(
+                torch.equal(a, b) for a, b in zip(q, before[k], strict=True)
+            )
+    torch.testing.assert_close(chunks[0], chunks[1], atol=0, rtol=0)
+
+
+def recorded_histories(policy):
+    """Patch the policy's sampler to record the (B, T, S) states it is conditioned on."""
+    seen, original = [], policy.inference_model.generate
+
+    def recording(state, cloud, *args, **kwargs):
+        seen.append(state.clone())
+        return original(state, cloud, *args, **kwargs)
+
+    policy.inference_model.generate = recording
+    return seen
+
+
+def test_select_action_advances_the_history_once_per_tick(trained):
+    policy, pre, _, samples = trained  # n_obs_steps 2, n_action_steps 2
+    frames = [pre(frame(samples, i)) for i in range(5)]
+    seen = recorded_histories(policy)
+    try:
+        policy.reset()
+        for i, obs in enumerate(frames):
+            policy.select_action(obs)
+            queue = policy._queues["observation.state"]
+            assert len(queue) == 2 and torch.equal(queue[-1], obs["observation.state"])
+            assert torch.equal(queue[0], frames[max(0, i - 1)]["observation.state"])
+    finally:
+        del policy.inference_model.generate
+    state = [f["observation.state"] for f in frames]
+    # Chunks at ticks 0, 2, 4, each on the previous tick's frame and its own (tick 0: its own twice).
+    expected = [torch.stack(pair, dim=1) for pair in ([state[0]] * 2, state[1:3], state[3:5])]
+    assert len(seen) == 3
+    for got, want in zip(seen, expected, strict=True):
+        torch.testing.assert_close(got, want, atol=0, rtol=0)
+
+
+def test_a_caller_of_predict_action_chunk_alone_passes_the_current_frame_or_a_history(trained):
+    """With only the current frame and no ticks observed, that frame stands for every history
+    frame (as at an episode's first step); a caller keeping its own history passes (B, T, ...)."""
+    policy, pre, _, samples = trained
+    policy.reset()
+    current, previous = pre(frame(samples, 4)), pre(frame(samples, 3))
+    keys = ("observation.state", "observation.pointcloud")
+    repeated = {k: torch.stack([current[k], current[k]], dim=1) for k in keys}
+    history = {k: torch.stack([previous[k], current[k]], dim=1) for k in keys}
+    torch.manual_seed(2)
+    alone = policy.predict_action_chunk(current)
+    torch.manual_seed(2)
+    torch.testing.assert_close(policy.predict_action_chunk(repeated), alone, atol=0, rtol=0)
+    torch.manual_seed(2)
+    own = policy.predict_action_chunk(history)
+    policy.select_action(previous)  # one tick observed: the next frame's history is (previous, current)
+    torch.manual_seed(2)
+    torch.testing.assert_close(policy.predict_action_chunk(current), own, atol=0, rtol=0)
+    policy.reset()
+
+
+def test_a_history_of_another_batch_size_asks_for_reset(trained):
+    policy, pre, _, samples = trained
+    policy.reset()
+    policy.select_action(pre(frame(samples, 0)))
+    two = {"observation.state": torch.zeros(2, 10), "observation.pointcloud": torch.rand(2, N_POINTS, 3)}
+    with pytest.raises(ValueError, match=r"call policy.reset\(\) at the start of every episode"):
+        policy.select_action(two)
+    policy.reset()
+
+
+@pytest.mark.skipif(compat.LINE != "0.7", reason="chunk serving is LeRobot 0.7's")
+def test_lerobot_chunk_serving_takes_one_frame_policies_and_names_why_not_others():
+    from lerobot.inference.rtc import validate_local_chunk_policy
+
+    spec = validate_local_chunk_policy(PointFlowMatchPolicy(tiny_config(n_obs_steps=1, n_action_steps=4)))
+    assert (spec.prediction_steps, spec.execution_steps) == (8, 4)
+    with pytest.raises(ValueError, match="n_obs_steps=2 conditions on its last 2 observations"):
+        validate_local_chunk_policy(PointFlowMatchPolicy(tiny_config(n_obs_steps=2)))
 
 
 # ------------------------------------------------------------------- bad inputs
@@ -235,8 +403,24 @@ def test_wrong_training_shapes_are_named(trained):
         policy.forward(good | {"action": torch.zeros(2, 4, 10)})
     with pytest.raises(ValueError, match=r"n_obs_steps"):
         policy.forward(good | {"observation.state": torch.zeros(2, 3, 10)})
-    with pytest.raises(ValueError, match="NaN"):
-        policy.forward(good | {"observation.state": torch.full((2, 2, 10), float("nan"))})
+
+
+def test_forward_does_not_scan_values_the_pre_processor_checks(trained, monkeypatch):
+    """NaN and infinity are refused once, by the pre-processor; forward scanning every batch
+    again would sync the device on every training step."""
+    policy, pre, _, samples = trained
+    batch = pre({k: samples[k][:4] for k in KEYS})
+    scans = []
+    original = torch.isfinite
+    monkeypatch.setattr(torch, "isfinite", lambda x: scans.append(1) or original(x))
+    policy.forward(batch)
+    assert scans == []
+    monkeypatch.undo()
+    for key in ("observation.state", "observation.pointcloud", "action"):
+        bad = {k: samples[k][:4].clone() for k in KEYS}
+        bad[key].view(-1)[5] = float("nan")
+        with pytest.raises(ValueError, match=f"'{key}' (has|contains) .*NaN or infinite"):
+            pre(bad)
 
 
 @pytest.mark.parametrize(
@@ -252,7 +436,7 @@ def test_wrong_training_shapes_are_named(trained):
     ],
 )
 def test_invalid_config_says_what_to_change(changes, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ConfigError, match=message):
         PointFlowMatchConfig(device="cpu", **changes)
 
 

@@ -92,6 +92,7 @@ def test_lerobot_train_on_lerobot_depth_images_and_act(tmp_path):
 
     from lerobot_pointflowmatch import PointFlowMatchPolicy
     from lerobot_pointflowmatch.geometry import pointcloud as pc
+    from lerobot_pointflowmatch.policy.features import model_input_features
 
     root = tmp_path / "data"
     scene = record_depth_dataset(root, episodes=2)
@@ -122,10 +123,14 @@ def test_lerobot_train_on_lerobot_depth_images_and_act(tmp_path):
     )  # fmt: skip
     model = out / "checkpoints" / "last" / "pretrained_model"
     policy = PointFlowMatchPolicy.from_pretrained(model).eval()
-    (camera,) = policy.config.cloud.cameras
-    assert camera.depth_channel  # set from the dataset's (1, H, W) depth feature
-    assert policy.config.input_features["observation.pointcloud"].shape == (POINTS, 3)
+    # The policy asks for the depth images (what lerobot-eval and a robot must give), its model
+    # sees the cloud made of them.
+    assert set(policy.config.input_features) == {"observation.state", DEPTH_KEY}
+    assert policy.config.input_features[DEPTH_KEY].shape == (1, SIZE, SIZE)
+    assert model_input_features(policy.config)["observation.pointcloud"].shape == (POINTS, 3)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
+    (camera,) = next(s for s in pre.steps if type(s).__name__ == "DepthToPointCloudStep").cameras
+    assert camera.depth_channel  # set from the dataset's (1, H, W) depth feature
 
     # A raw frame as the dataset gives it: depth (1, H, W) in millimetres, state (10,).
     frame = LeRobotDataset(REPO_ID, root=root)[0]

@@ -193,7 +193,12 @@ def test_the_config_reads_a_lerobot_depth_feature_as_channel_first():
     }
     config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
     config.validate_features()
-    assert [c.depth_channel for c in config.cloud.cameras] == [True, False]
+    from lerobot_pointflowmatch.processor.config import pointcloud_steps
+
+    # The pre-processor's depth step reads cam0 with its channel; the config itself is unchanged.
+    depth_step = pointcloud_steps(config.cloud, KEY, False, config.input_features)[0]
+    assert [c.depth_channel for c in depth_step.cameras] == [True, False]
+    assert [c.depth_channel for c in config.cloud.cameras] == [False, False]
 
 
 def test_colour_stays_with_its_pixel_channel_last_or_first():
@@ -466,9 +471,11 @@ def stats_for(config):
 
 def test_a_depth_dataset_trains_the_policy_through_the_preprocessor():
     from lerobot_pointflowmatch import PointFlowMatchPolicy, make_pointflowmatch_pre_post_processors
+    from lerobot_pointflowmatch.policy.features import model_input_features
 
     config = depth_policy_config()
-    assert config.input_features[KEY].shape == (96, 6)
+    # The policy reads depth images; its model sees the cloud the pre-processor makes of them.
+    assert KEY not in config.input_features and model_input_features(config)[KEY].shape == (96, 6)
     policy = PointFlowMatchPolicy(config)
     pre, _ = make_pointflowmatch_pre_post_processors(config, stats_for(config))
     batch = scene_observation((4, config.n_obs_steps)) | {
@@ -495,9 +502,9 @@ def test_saved_pipeline_gives_identical_clouds_in_a_fresh_process(tmp_path: Path
     post.save_pretrained(tmp_path)
     saved = json.loads((tmp_path / "policy_preprocessor.json").read_text())
     names = [s.get("registry_name") for s in saved["steps"]]
-    # After LeRobot's rename step and our state step, its batch and device steps.
-    assert names[1] == "pointflowmatch_state_input"
-    assert names[4:] == [
+    # After LeRobot's rename step, our state and action checks, its batch and device steps.
+    assert names[1:3] == ["pointflowmatch_state_input", "pointflowmatch_action_check"]
+    assert names[5:] == [
         "pointflowmatch_depth_to_pointcloud",
         "pointflowmatch_pointcloud_input",
         "pointflowmatch_pointcloud_crop",

@@ -16,6 +16,7 @@ from lerobot_pointflowmatch.envs.metaworld import defaults
 from lerobot_pointflowmatch.envs.metaworld.defaults import MetaWorldCloudSettings
 from lerobot_pointflowmatch.envs.metaworld.registration import gym_id
 from lerobot_pointflowmatch.envs.metaworld.tasks import canonical_task
+from lerobot_pointflowmatch.errors import ConfigError
 
 
 @EnvConfig.register_subclass("metaworld_pointcloud")
@@ -44,9 +45,12 @@ class MetaWorldPointCloudEnvConfig(PointCloudEnvConfig):
     cloud: MetaWorldCloudSettings = field(default_factory=MetaWorldCloudSettings)  # --env.cloud.<field>
 
     def check(self) -> None:
-        self.task = canonical_task(self.task)  # raises on an unknown task, naming the known ones
+        try:
+            self.task = canonical_task(self.task)
+        except ValueError as error:  # an unknown task, naming the known ones
+            raise ConfigError(str(error)) from error
         if self.episode_length < 1:
-            raise ValueError(f"episode_length must be >= 1, got {self.episode_length}.")
+            raise ConfigError(f"episode_length must be >= 1, got {self.episode_length}.")
 
     @property
     def gym_id(self) -> str:

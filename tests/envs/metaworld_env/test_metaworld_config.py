@@ -12,6 +12,7 @@ import draccus
 import gymnasium as gym
 import numpy as np
 import pytest
+from draccus.utils import DecodingError
 from lerobot.envs.configs import EnvConfig
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the env configs and gym ids)
@@ -22,6 +23,7 @@ from lerobot_pointflowmatch.envs.metaworld.configs import MetaWorldPointCloudEnv
 from lerobot_pointflowmatch.envs.metaworld.defaults import MetaWorldCloudSettings
 from lerobot_pointflowmatch.envs.metaworld.registration import gym_id
 from lerobot_pointflowmatch.envs.metaworld.tasks import TASKS, canonical_task, expert_class_name
+from lerobot_pointflowmatch.errors import ConfigError
 
 HAS_METAWORLD = metaworld_installed()
 
@@ -94,15 +96,12 @@ def test_the_cloud_flags_of_the_settings_rebuild_them():
     ],
 )
 def test_bad_flags_are_refused_by_name(flag, message):
-    """draccus reports the config's own ValueError as the cause of its parsing error."""
-    with pytest.raises(Exception) as caught:  # noqa: B017  (draccus' ParsingError)
+    """The config's own ConfigError is quoted in draccus' parsing error, whose message LeRobot's
+    CLIs print (a ValueError's would be replaced by "Couldn't instantiate class ...")."""
+    with pytest.raises(DecodingError) as caught:
         parse(flag)
-    error, messages = caught.value, []
-    while error is not None:
-        messages.append(str(error))
-        error = error.__cause__
-    assert any(message in m for m in messages), messages
-    with pytest.raises(ValueError, match="Unknown Meta-World task"):
+    assert message in str(caught.value).splitlines()[-1], str(caught.value)
+    with pytest.raises(ConfigError, match="Unknown Meta-World task"):
         MetaWorldPointCloudEnvConfig(task="drawer")
 
 
