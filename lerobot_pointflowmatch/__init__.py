@@ -9,7 +9,7 @@ made; Meta-World is the optional extra ``[metaworld]``). With
 (:mod:`lerobot_pointflowmatch.data.column_queries`).
 """
 
-from lerobot_pointflowmatch import processor  # noqa: F401  (registers processor steps)
+from lerobot_pointflowmatch import processor, robots, teleoperators  # noqa: F401  (registers them)
 from lerobot_pointflowmatch.data.column_queries import enable_from_environment
 from lerobot_pointflowmatch.envs.metaworld import configs as _metaworld_configs  # noqa: F401  (metaworld_pointcloud)
 from lerobot_pointflowmatch.envs.metaworld import registration as _metaworld_registration  # noqa: F401

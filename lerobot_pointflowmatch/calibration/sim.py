@@ -63,9 +63,10 @@ class SimCalibrationConfig:
         board_distance_m: distance from the camera of the board centre's nominal point, on the
             camera's optical axis (the nearer, the larger the markers in the image).
         max_tilt_deg / max_spin_deg / spread_m: the pose diversity (see the module docstring).
-        base_frame: ``"robot"``: the Panda's base body (what a real robot reports poses in);
-            ``"world"``: the simulator's world frame (the Panda env's clouds and actions; it is
-            the robot's base frame raised by the table height).
+        base_frame: ``"world"``: the simulator's world frame, the one the simulated robot
+            (``--robot.type=pfm_sim_panda``) reports its end effector in and the Panda env's
+            clouds and actions use (the Panda's base body raised to the table top);
+            ``"robot"``: the Panda's base body, what a real arm's driver reports poses in.
     """
 
     cameras: tuple[str, ...] = CAMERAS
@@ -82,7 +83,7 @@ class SimCalibrationConfig:
     max_tilt_deg: float = 35.0
     max_spin_deg: float = 40.0
     spread_m: tuple[float, float, float] = (0.08, 0.08, 0.06)
-    base_frame: str = "robot"
+    base_frame: str = "world"
 
 
 @dataclass(frozen=True)

@@ -84,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--base-frame",
         choices=("robot", "world"),
-        default="robot",
-        help="robot: the Panda's base body (default); world: the simulator's world frame",
+        default="world",
+        help="world: the simulator's world frame, the simulated robot's end-effector frame (default); "
+        "robot: the Panda's base body",
     )
     sim.add_argument(
         "--save-views", type=Path, metavar="DIR", help="also write the views as a capture folder"

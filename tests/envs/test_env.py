@@ -10,10 +10,12 @@ from geometry_helpers import depth_to_world_points
 from gymnasium.utils.env_checker import check_env
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the gym ids and the EnvConfig)
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.envs.cloud_settings import TABLE_CLEARANCE
 from lerobot_pointflowmatch.envs.panda.env import PandaPointCloudEnv
 from lerobot_pointflowmatch.envs.panda.registration import gym_id
 from lerobot_pointflowmatch.envs.panda.tasks import TASKS, make_task
+from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.geometry import pointcloud as pc
 
 TASK = "close_door"
@@ -94,7 +96,7 @@ def test_the_cloud_leaves_out_the_table(env):
         assert (cloud[:, 2] < top + TABLE_CLEARANCE).mean() > 0.5
     finally:
         with_table.close()
-    with pytest.raises(ValueError, match="table_clearance"):
+    with pytest.raises(ConfigError, match="table_clearance"):
         PandaPointCloudEnv(TASK, num_points=16, table_clearance=-0.01)
 
 
@@ -216,3 +218,17 @@ def test_importing_the_plugin_and_pfm_records_parser_does_not_load_mujoco():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_depth_images_are_declared_on_lerobot_07_and_refused_before():
+    from lerobot_pointflowmatch.envs.panda.configs import PandaPointCloudEnvConfig
+
+    if compat.LINE != "0.7":
+        with pytest.raises(ConfigError, match=r"env.depth_images needs LeRobot 0.7"):
+            PandaPointCloudEnvConfig(depth_images=True)
+        return
+    config = PandaPointCloudEnvConfig(depth_images=True)
+    assert config.features["images.front_depth"].shape == (1, 128, 128)
+    assert config.features_map["images.overhead_depth"] == "observation.images.overhead_depth"
+    assert config.gym_kwargs["depth_images"] is True
+    assert "images.front_depth" not in PandaPointCloudEnvConfig().features

@@ -11,6 +11,11 @@ Observation (a dict):
   policy as ``observation.pointcloud``; for LeRobot 0.4.4, whose ``lerobot-eval`` keeps only
   four known keys, ``--env.type=panda_pointcloud`` sets ``cloud_key="environment_state"``
   and the policy's point-cloud input step moves it back (see :mod:`lerobot_pointflowmatch.compat`);
+- with ``depth_images``: ``images.<camera>_depth`` per cloud camera, (1, H, W) uint16 z-depth in
+  millimetres (0: no return), the exact depth the cloud is made from, in the format of a
+  RealSense depth image as LeRobot 0.7's ``lerobot-eval`` passes it on
+  (``observation.images.<camera>_depth``), so that a policy trained on a robot's depth
+  recordings evaluates here;
 - ``pixels`` (with ``image_cameras``, or ``video_in_observation``): {camera: (H, W, 3) uint8}.
   With ``video_in_observation`` the ``video_camera``'s frame comes first, since LeRobot 0.7
   makes its evaluation videos from the first RGB observation.
@@ -38,6 +43,7 @@ import torch
 from gymnasium import spaces
 
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
+from lerobot_pointflowmatch.envs.depth_images import UINT16_MAX, depth_image_key, depth_millimetres
 from lerobot_pointflowmatch.envs.panda import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.panda.scene import SceneConfig
 from lerobot_pointflowmatch.envs.panda.sim import TaskSim
@@ -92,6 +98,7 @@ class PandaPointCloudEnv(gym.Env):
         video_size: tuple[int, int] = (256, 256),
         video_in_observation: bool = False,
         video_episodes: int | None = None,
+        depth_images: bool = False,
         **cloud_fields: Any,
     ):
         super().__init__()
@@ -122,6 +129,7 @@ class PandaPointCloudEnv(gym.Env):
         )
         num_points, use_color = cloud.num_points, cloud.use_color
         self.image_cameras = tuple(image_cameras)
+        self.depth_images = depth_images
         self.render_mode = render_mode
         self.cloud_key = cloud_key
         self.video_camera, self.video_in_observation = video_camera, video_in_observation
@@ -164,6 +172,14 @@ class PandaPointCloudEnv(gym.Env):
             use_color,
             sizes,
         )
+        if depth_images:
+            self.observation_space = spaces.Dict(
+                dict(self.observation_space.spaces)
+                | {
+                    depth_image_key(c): spaces.Box(0, UINT16_MAX, (1, *cloud.camera_size), dtype=np.uint16)
+                    for c in self.cameras
+                }
+            )
         self.action_space = spaces.Box(ee_low, ee_high, dtype=np.float32)
         self._torch_rng = torch.Generator()
         self._expert = None
@@ -251,7 +267,10 @@ class PandaPointCloudEnv(gym.Env):
         return (self.video_camera,) if self.video_in_observation else ()
 
     def _observation(self) -> dict:
-        obs = {"agent_pos": self.sim.agent_pos(), self.cloud_key: self.point_cloud()}
+        frames = self._depth_renderer.render(self.sim.data)
+        obs = {"agent_pos": self.sim.agent_pos(), self.cloud_key: self._cloud_from_frames(frames)}
+        if self.depth_images:
+            obs |= {depth_image_key(c): depth_millimetres(frames[c].depth)[None] for c in self.cameras}
         pixels = {c: self.render() for c in self._video_cameras()}  # first: LeRobot 0.7's video
         if self.image_cameras:
             frames = self._image_renderer.render(self.sim.data, self.image_cameras)
