@@ -14,8 +14,9 @@ find_python = $(shell for p in $(1); do $$p -c 'import sys; sys.exit(not ($(2)))
 ifeq ($(LEROBOT),0.7)
 VENV ?= .venv
 LEROBOT_REQUIREMENT := lerobot[dataset,training,diffusion]==0.7.*
-# The primary line also gets Meta-World (--env.type=metaworld_pointcloud); its tests skip elsewhere.
-EXTRAS := test,metaworld
+# The primary line also gets Meta-World (--env.type=metaworld_pointcloud) and the rerun viewer
+# (pfm-view); their tests skip elsewhere.
+EXTRAS := test,metaworld,viz
 PYTHON ?= $(call find_python,python3.12 python3.13 $(PYENV_VERSIONS)/3.12*/bin/python3.12 $(PYENV_VERSIONS)/3.13*/bin/python3.13,sys.version_info >= (3, 12))
 else ifeq ($(LEROBOT),0.6)
 VENV ?= .venvs/lerobot-0.6
@@ -38,8 +39,10 @@ BIN := $(VENV)/bin
 EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
 USB_PACKAGES := libusb-1.0-0
 
-# Re-install when the package metadata changes.
-$(VENV)/.installed: pyproject.toml
+# The plugin and, beside it, the benchmark harness (pfm-benchmark: its own distribution in
+# benchmarking/, which the plugin's wheel does not hold), both editable; re-installed when either's
+# metadata changes.
+$(VENV)/.installed: pyproject.toml benchmarking/pyproject.toml
 	@test -n "$(PYTHON)" || { echo "LeRobot $(LEROBOT) needs Python $(if $(filter 0.4,$(LEROBOT)),3.10 or 3.11,>= 3.12) (on PATH or from pyenv) and none was found: set PYTHON=<interpreter>."; exit 1; }
 	@ldconfig -p | grep -q libEGL_mesa || { \
 		echo "installing Mesa EGL for headless rendering: $(EGL_PACKAGES)"; \
@@ -51,7 +54,7 @@ $(VENV)/.installed: pyproject.toml
 		|| { echo "could not install $(USB_PACKAGES); install it (open3d needs it)"; exit 1; }; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e ".[$(EXTRAS)]" "$(LEROBOT_REQUIREMENT)"
+	$(BIN)/python -m pip install -e ".[$(EXTRAS)]" -e ./benchmarking "$(LEROBOT_REQUIREMENT)"
 	$(BIN)/python -m pip check
 	touch $@
 
@@ -70,11 +73,12 @@ test-fast: setup
 	$(BIN)/python -m pytest -m "not slow"
 
 ## What CI checks on the other LeRobot lines: the fast tests, then pfm-record -> lerobot-train ->
-## lerobot-eval (videos, eval_info.json) and lerobot-train's periodic evaluation.
+## lerobot-eval (videos, eval_info.json), lerobot-train's periodic evaluation, and the config errors
+## that lerobot-train and lerobot-eval print.
 test-line: setup
 	$(BIN)/python -c "import lerobot; print('lerobot', lerobot.__version__)"
 	$(BIN)/python -m pytest -m "not slow"
-	$(BIN)/python -m pytest tests/envs/test_lerobot_eval.py
+	$(BIN)/python -m pytest tests/envs/test_lerobot_eval.py tests/cli/test_cli_errors.py
 
 bench: setup
 	$(BIN)/python benchmarks/bench_policy.py

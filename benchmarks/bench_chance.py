@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from lerobot_pointflowmatch.benchmarking.runner import count_successes
+from lerobot_pointflowmatch.envs.rollouts import count_successes
 from lerobot_pointflowmatch.envs.suites import SUITES, get_suite
 
 

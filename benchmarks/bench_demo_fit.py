@@ -44,7 +44,7 @@ def demo_fit(checkpoint: Path, dataset, episodes: list[int], seed: int) -> list[
     import numpy as np
     import torch
 
-    from lerobot_pointflowmatch.benchmarking.runner import load_policy
+    from pfm_benchmark.measure import load_policy  # the benchmark harness (benchmarking/, make setup)
 
     torch.manual_seed(seed)
     policy, preprocessor, postprocessor = load_policy(checkpoint, "cpu")

@@ -10,7 +10,13 @@ that they agree.
 The files hold only fields that every supported LeRobot line reads the same way: the
 periodic-evaluation and tracking flags differ between lines (``--eval_freq`` / ``--wandb.*``
 on 0.4.4, ``--env_eval_freq`` on 0.6+, ``--trackio.*`` on 0.7) and stay on the command line;
-LeRobot's default evaluation frequency (every 20 000 steps) is the paper preset's.
+LeRobot's default evaluation frequency (every 20 000 steps) is the paper preset's. So does
+the EMA's on/off switch on 0.7: there lerobot-train's ``--ema`` is the EMA (an ``ema`` field
+would be refused by 0.4.4 and 0.6), and ``compat.ema_train_flags(use_ema,
+ema_half_life_steps)`` gives its flags for the policy's EMA settings, which the files keep
+(cpu: ``--ema.type=warmup --ema.power=1.0 --ema.inv_gamma=9.0 --ema.max_decay=0.99654``;
+paper: the same with ``--ema.max_decay=0.99931``); the checkpoint to evaluate is then
+``pretrained_model_ema/``.
 """
 
 from __future__ import annotations

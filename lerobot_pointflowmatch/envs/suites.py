@@ -172,7 +172,8 @@ class PandaSuite(Suite):
         control_hz = float(settings.pop("control_hz"))
         if not control_hz.is_integer():  # PandaPointCloudEnvConfig.fps is an int
             raise ValueError(f"control_hz {control_hz} has no --env.fps equivalent (an integer).")
-        return [f"--env.fps={int(control_hz)}"]
+        depth_images = settings.pop("depth_images", False)
+        return [f"--env.fps={int(control_hz)}", *(["--env.depth_images=true"] if depth_images else [])]
 
 
 class MetaWorldSuite(Suite):

@@ -38,16 +38,29 @@ def test_record_train_and_lerobot_eval(tmp_path):
     assert info["features"]["observation.pointcloud"]["shape"] == [N_POINTS, 3]
     assert {"observation.state", "action"} <= set(info["features"])
 
+    # The pre-processor samples the recorded clouds down to 32 points: the policy still asks the
+    # env for the clouds it was trained on (LeRobot 0.7's validate_checkpoint compares them). The
+    # EMA is LeRobot's on 0.7 (compat.ema_train_flags), the policy's own on the other lines.
     train = tmp_path / "train"
     run(
         [console_script("lerobot-train"),
          "--policy.type=pointflowmatch", f"--dataset.repo_id=local/pfm_{TASK}",
          f"--dataset.root={data}", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.horizon=8",
-         "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0", *compat.train_cli_flags(),
-         f"--output_dir={train}"],
+         "--policy.cloud.num_points=32", "--steps=10", "--batch_size=4", "--save_freq=10", "--num_workers=0",
+         *compat.train_cli_flags(), *compat.ema_train_flags(), f"--output_dir={train}"],
         tmp_path,
     )  # fmt: skip
-    checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+    checkpoint = compat.inference_model_dir(train / "checkpoints" / "last")
+    saved = json.loads((checkpoint / "config.json").read_text())
+    assert saved["input_features"]["observation.pointcloud"]["shape"] == [N_POINTS, 3]
+    if not compat.POLICY_EMA:  # lerobot-train's EMA: its weights, beside the live ones
+        import safetensors.torch
+
+        assert checkpoint.name == "pretrained_model_ema"
+        ema = safetensors.torch.load_file(checkpoint / "model.safetensors")
+        live = safetensors.torch.load_file(checkpoint.parent / "pretrained_model" / "model.safetensors")
+        assert ema.keys() == live.keys() and not any(k.startswith("ema_model.") for k in ema)
+        assert any(not ema[k].equal(live[k]) for k in ema if ema[k].is_floating_point())
 
     out = tmp_path / "eval"
     run(

@@ -1,4 +1,5 @@
-"""The package's modules import each other without a circle.
+"""The package's modules import each other without a circle, and so do the benchmark harness's
+(benchmarking/pfm_benchmark, a distribution of its own), which the package never imports.
 
 The graph is built from the import statements of the package's own modules (functions'
 local imports and ``TYPE_CHECKING`` blocks included): a circle there means two modules that
@@ -12,13 +13,14 @@ from pathlib import Path
 
 PACKAGE = "lerobot_pointflowmatch"
 ROOT = Path(__file__).resolve().parents[2] / PACKAGE
+HARNESS = Path(__file__).resolve().parents[2] / "benchmarking" / "pfm_benchmark"
 
 
-def module_names() -> dict[str, Path]:
-    """Dotted name -> file of every module of the package (a package is its ``__init__``)."""
+def module_names(root: Path = ROOT) -> dict[str, Path]:
+    """Dotted name -> file of every module of the package at ``root`` (a package is its ``__init__``)."""
     names = {}
-    for path in ROOT.rglob("*.py"):
-        parts = path.relative_to(ROOT.parent).with_suffix("").parts
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(root.parent).with_suffix("").parts
         if parts[-1] == "__init__":
             parts = parts[:-1]
         names[".".join(parts)] = path
@@ -45,8 +47,8 @@ def imports_of(name: str, path: Path, modules: set[str]) -> set[str]:
     return found
 
 
-def import_graph() -> dict[str, set[str]]:
-    names = module_names()
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    names = module_names(root)
     return {name: imports_of(name, path, set(names)) for name, path in names.items()}
 
 
@@ -99,3 +101,21 @@ def test_objectives_know_nothing_of_the_policy():
     assert flows
     for name in flows:
         assert not {m for m in graph[name] if m.startswith(f"{PACKAGE}.policy")}, name
+
+
+def test_the_harness_has_no_import_circle():
+    graph = import_graph(HARNESS)
+    assert "pfm_benchmark.record" in graph["pfm_benchmark.subrun"]  # the graph sees the harness
+    found = circles(graph)
+    assert not found, "import circles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_the_package_never_imports_the_harness():
+    for name, path in module_names().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                targets = [node.module or ""]
+            assert not any(t.split(".")[0] == "pfm_benchmark" for t in targets), name

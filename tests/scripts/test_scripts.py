@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.scripts import make_synthetic, quickstart
 
 
@@ -57,6 +58,10 @@ def test_quickstart_end_to_end_tiny(tmp_path, capsys):
     assert result["eval_episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0 and result["demos"] == 2
     model = run / "train" / "checkpoints" / "last" / "pretrained_model"
     assert (model / "model.safetensors").exists()
+    # The evaluated checkpoint holds the EMA weights: lerobot-train's on LeRobot 0.7.
+    ema = model.parent / compat.EMA_MODEL_DIR
+    assert result["checkpoint"] == str(model if compat.POLICY_EMA else ema)
+    assert ema.exists() != compat.POLICY_EMA
     assert json.loads((model / "config.json").read_text())["horizon"] == 8
     assert list((run / "eval" / "videos").rglob("*.mp4"))
 
