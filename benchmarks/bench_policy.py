@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import torch
+from bench_latency import preset_policy  # this folder is on sys.path when a script of it runs
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the policy)
@@ -26,11 +27,10 @@ from lerobot_pointflowmatch import PointFlowMatchConfig, PointFlowMatchPolicy
 REPO = Path(__file__).resolve().parents[1]
 
 
-def preset(name: str) -> dict:
-    """The policy section of ``configs/<name>.json`` as config kwargs."""
+def preset(name: str) -> tuple[dict, int]:
+    """The policy section of ``configs/<name>.json`` as config kwargs, and its batch size."""
     run = json.loads((REPO / "configs" / f"{name}.json").read_text())
-    section = {k: tuple(v) if isinstance(v, list) else v for k, v in run["policy"].items() if k != "type"}
-    return section | {"device": "cpu", "push_to_hub": False}, run["batch_size"]
+    return preset_policy(name) | {"device": "cpu", "push_to_hub": False}, run["batch_size"]
 
 
 def median_seconds(fn, repeats: int) -> float:
