@@ -18,7 +18,8 @@ Prints a table (success, 95 % Wilson interval) and writes ``result.json`` in the
     python benchmarks/bench_robot_path.py --task open_drawer --output-dir outputs/robot_path
     python benchmarks/bench_robot_path.py --task open_drawer --depth-noise medium ...
 
-Needs LeRobot 0.7 (its sim-robot episodes and lerobot-rollout).
+``--demos-from <earlier run folder>`` trains on the demos and calibration an earlier run recorded
+(same task and depth noise). Needs LeRobot 0.7 (its sim-robot episodes and lerobot-rollout).
 """
 
 from __future__ import annotations
@@ -87,6 +88,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--depth-noise", default="none", choices=list(LEVELS))
     parser.add_argument("--seed", type=int, default=0, help="training seed")
     parser.add_argument("--skip-eval", action="store_true", help="no lerobot-eval beside the rollout")
+    parser.add_argument(
+        "--demos-from",
+        type=Path,
+        help="reuse the demos and calibration an earlier run of this script recorded",
+    )
     parser.add_argument("--output-dir", type=Path, required=True)
     args = parser.parse_args(argv)
     check_task(args.task)
@@ -107,13 +113,15 @@ def main(argv: list[str] | None = None) -> None:
         cli.run_streaming(command, run / f"{name}.log", env, show)
         timings[name] = round(time.perf_counter() - start, 1)
 
-    calibration, demo_outcomes = run / "calibration.json", run / "record_outcomes.jsonl"
-    timed(
-        "record",
-        [cli.console_script("lerobot-record"), *robot_flags(args, 0, demo_outcomes),
-         f"--robot.camera_calibration_path={calibration}", "--teleop.type=pfm_sim_expert",
-         *dataset_flags("local/pfm_sim_demos", run / "data", args.demos, args.task)],
-    )  # fmt: skip
+    demos = args.demos_from or run
+    calibration, demo_outcomes = demos / "calibration.json", demos / "record_outcomes.jsonl"
+    if args.demos_from is None:
+        timed(
+            "record",
+            [cli.console_script("lerobot-record"), *robot_flags(args, 0, demo_outcomes),
+             f"--robot.camera_calibration_path={calibration}", "--teleop.type=pfm_sim_expert",
+             *dataset_flags("local/pfm_sim_demos", run / "data", args.demos, args.task)],
+        )  # fmt: skip
     expert = summarize(demo_outcomes)
 
     workspace = make_task(args.task).info.workspace
@@ -121,7 +129,7 @@ def main(argv: list[str] | None = None) -> None:
     timed(
         "train",
         [cli.console_script("lerobot-train"), "--policy.type=pointflowmatch",
-         "--dataset.repo_id=local/pfm_sim_demos", f"--dataset.root={run / 'data'}",
+         "--dataset.repo_id=local/pfm_sim_demos", f"--dataset.root={demos / 'data'}",
          f"--policy.cloud.calibration={calibration}",
          "--policy.cloud.min_depth=0.011",  # LeRobot's depth video gives no-return pixels back at 10 mm
          f"--policy.cloud.crop_low=[{','.join(map(str, low))}]",
@@ -167,7 +175,8 @@ def main(argv: list[str] | None = None) -> None:
     result = {
         "task": args.task,
         "depth_noise": args.depth_noise,
-        "demos": args.demos,
+        "demos": expert["episodes"],
+        "demos_from": str(args.demos_from) if args.demos_from else None,
         "train_steps": args.steps,
         "batch_size": args.batch_size,
         "num_points": args.points,
@@ -178,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
         "lerobot": compat.LINE,
     }
     (run / "result.json").write_text(json.dumps(result, indent=2) + "\n")
-    print(f"\n{args.task}, depth noise {args.depth_noise}, {args.demos} demos, {args.steps} steps\n")
+    print(f"\n{args.task}, depth noise {args.depth_noise}, {expert['episodes']} demos, {args.steps} steps\n")
     print("| run | episodes | success | 95 % interval |")
     print("|---|---:|---:|---|")
     for what, numbers in rows:
