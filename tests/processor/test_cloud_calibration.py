@@ -62,7 +62,10 @@ def test_a_saved_config_keeps_the_cameras_without_the_file(calibration_file, tmp
     (tmp_path / "checkpoint").mkdir()
     config._save_pretrained(tmp_path / "checkpoint")
     calibration_file.unlink()
-    again = PointFlowMatchConfig.from_pretrained(tmp_path / "checkpoint")
+    from lerobot.configs.policies import PreTrainedConfig
+
+    again = PreTrainedConfig.from_pretrained(tmp_path / "checkpoint")  # as lerobot-eval loads it
+    assert isinstance(again, PointFlowMatchConfig)
     assert again.cloud.cameras == config.cloud.cameras and again.cloud.depth_scale == 0.001
 
 
