@@ -51,7 +51,7 @@ def test_paper_preset_has_the_papers_numbers():
     torch.testing.assert_close(weights / weights[0], torch.tensor([1.0] * 9 + [0.1]))
 
 
-@pytest.mark.parametrize("name", ["cpu", "paper"])
+@pytest.mark.parametrize("name", ["cpu", "paper", "metaworld"])
 def test_presets_name_only_real_fields(name):
     fields = {f.name for f in dataclasses.fields(PointFlowMatchConfig)}
     unknown = set(policy_kwargs(name)) - fields
