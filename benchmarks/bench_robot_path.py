@@ -26,10 +26,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
+from math import nan
 from pathlib import Path
+
+from bench_chance import wilson_interval  # this folder is on sys.path when a script of it runs
 
 from lerobot_pointflowmatch import cli, compat
 from lerobot_pointflowmatch.envs.cloud_settings import TABLE_CLEARANCE
@@ -40,16 +42,6 @@ from lerobot_pointflowmatch.robots.pfm_sim_panda.outcomes import read_outcomes, 
 TABLE_TOP = 0.75  # metres, the Panda scene's table
 FPS = 10
 EPISODE_TIME_S = 60  # LeRobot's wall-clock limit per episode, beyond any task's time limit
-
-
-def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate, as fractions."""
-    if n == 0:
-        return math.nan, math.nan
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def robot_flags(args: argparse.Namespace, seed: int, outcomes: Path) -> list[str]:
@@ -191,7 +183,9 @@ def main(argv: list[str] | None = None) -> None:
     print("| run | episodes | success | 95 % interval |")
     print("|---|---:|---:|---|")
     for what, numbers in rows:
-        lo, hi = wilson(numbers["successes"], numbers["episodes"])
+        lo, hi = (
+            wilson_interval(numbers["successes"], numbers["episodes"]) if numbers["episodes"] else (nan, nan)
+        )
         print(
             f"| {what} | {numbers['episodes']} | {100 * numbers['success_rate']:.0f} % | "
             f"{100 * lo:.0f}-{100 * hi:.0f} % |"

@@ -27,6 +27,7 @@ simulated task's workspace the calibration names). The crop box drawn is the one
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 from pathlib import Path
@@ -205,21 +206,16 @@ class CalibrationCloud:
     """The cloud of the calibration's cameras: their depth back-projected (world frame), cropped."""
 
     def __init__(self, calibration, crop_box=None, keys=None):
+        from lerobot_pointflowmatch.processor.config import calibration_cameras
         from lerobot_pointflowmatch.processor.pointcloud_steps import (
-            DepthCamera,
             DepthToPointCloudStep,
             PointCloudCropStep,
         )
 
         cameras = [
-            DepthCamera(
-                depth_key=f"observation.images.{name}_depth",
-                intrinsics=np.asarray(c.intrinsics).tolist(),
-                cam_to_world=np.asarray(c.cam_to_frame).tolist(),
-                depth_channel=True,
-            )
-            for name, c in calibration.cameras.items()
-            if keys is None or f"observation.images.{name}_depth" in keys
+            dataclasses.replace(camera, depth_channel=True)  # LeRobot's (1, H, W) depth images
+            for camera in calibration_cameras(calibration)
+            if keys is None or camera.depth_key in keys
         ]
         units = {c.depth_unit_m for c in calibration.cameras.values()}
         self.steps = []
