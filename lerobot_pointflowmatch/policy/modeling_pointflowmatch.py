@@ -257,7 +257,7 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
 
     def chunk_inference_spec(self):
         """LeRobot 0.7's contract with callers of :meth:`predict_action_chunk` alone
-        (``lerobot-policy-server``, ``lerobot-rollout --inference.type=remote`` or ``rtc``).
+        (``lerobot-policy-server``, ``lerobot-rollout --inference.type=remote``).
 
         They pass the current observation once per chunk, never a history. With
         ``n_obs_steps=1`` that is all the policy needs: chunks of ``horizon`` actions, the
@@ -340,6 +340,10 @@ class PointFlowMatchPolicy(PreTrainedPolicy):
                 f"'{OBS_STATE}' has shape {tuple(state.shape)}, expected (B, n_obs_steps, S) = "
                 f"(B, {n_obs}, {state_dim})."
             )
+        if n_obs == 1 and cloud.ndim == 3:
+            # LeRobot's datasets drop the time dim of a video feature (depth) read at one
+            # timestamp, so a cloud built from depth arrives as (B, N, C) beside a (B, 1, S) state.
+            cloud = cloud.unsqueeze(1)
         check_pointcloud(cloud, self.config.point_dim, key, ndim=(4,), finite=False)
         if cloud.shape[:2] != state.shape[:2]:
             raise ValueError(

@@ -405,6 +405,27 @@ def test_wrong_training_shapes_are_named(trained):
         policy.forward(good | {"observation.state": torch.zeros(2, 3, 10)})
 
 
+def test_one_frame_training_takes_a_cloud_without_its_time_dim():
+    """LeRobot's datasets drop the time dim of a video feature read at one timestamp: with
+    ``n_obs_steps=1`` a cloud made from depth video arrives as (B, N, C) beside a (B, 1, S)
+    state, and trains as the (B, 1, N, C) it stands for."""
+    config = tiny_config(n_obs_steps=1)
+    torch.manual_seed(0)
+    policy = PointFlowMatchPolicy(config)
+    state, cloud, action = torch.randn(2, 1, 10), torch.randn(2, 5, 3), torch.randn(2, 8, 10)
+    torch.manual_seed(1)
+    loss, _ = policy.forward({"observation.state": state, "observation.pointcloud": cloud, "action": action})
+    torch.manual_seed(1)
+    expected, _ = policy.forward(
+        {"observation.state": state, "observation.pointcloud": cloud.unsqueeze(1), "action": action}
+    )
+    assert torch.equal(loss, expected)
+    with pytest.raises(ValueError, match=r"expected \(B, T, N, C\)"):
+        PointFlowMatchPolicy(tiny_config(n_obs_steps=2)).forward(
+            {"observation.state": torch.randn(2, 2, 10), "observation.pointcloud": cloud, "action": action}
+        )
+
+
 def test_forward_does_not_scan_values_the_pre_processor_checks(trained, monkeypatch):
     """NaN and infinity are refused once, by the pre-processor; forward scanning every batch
     again would sync the device on every training step."""
