@@ -43,13 +43,14 @@ def depth_to_points(
     Args:
         depth: (B, V, H, W) metres, V cameras. 0, negative, NaN, inf or beyond ``max_depth``
             mean no return.
-        intrinsics: (B, V, 3, 3) or (V, 3, 3) pinhole matrices.
-        cam_to_world: (B, V, 4, 4) or (V, 4, 4) camera-to-world transforms.
+        intrinsics: (B, V, 3, 3), or (V, 3, 3) / (1, V, 3, 3) for every image alike.
+        cam_to_world: (B, V, 4, 4), or (V, 4, 4) / (1, V, 4, 4) for every image alike.
         max_depth: drop returns farther than this (metres).
         min_depth: drop returns this near or nearer (metres): depth stored as LeRobot video
             comes back clamped to its ``video.depth_min`` (0.01 m) where there was no return.
     Returns:
-        points (B, V*H*W, 3) in the world frame (invalid rows are 0) and valid (B, V*H*W).
+        points (B, V*H*W, 3) in the world frame (rows without a return are NaN) and valid
+        (B, V*H*W).
     """
     if depth.dim() != 4:
         raise ValueError(f"depth must be (B, V, H, W), got shape {tuple(depth.shape)}.")
@@ -63,23 +64,44 @@ def depth_to_points(
         raise ValueError(
             f"{v} depth images but {intrinsics.shape[-3]} intrinsics and {cam_to_world.shape[-3]} extrinsics."
         )
-    intrinsics = intrinsics.to(depth).expand(b, v, 3, 3)
-    cam_to_world = cam_to_world.to(depth).expand(b, v, 4, 4)
     valid = torch.isfinite(depth) & (depth > 0)
     if max_depth is not None:
         valid &= depth <= max_depth
     if min_depth is not None:
         valid &= depth > min_depth
-    z = torch.where(valid, depth, torch.zeros_like(depth))
-    rows = torch.arange(h, device=depth.device, dtype=depth.dtype).view(1, 1, h, 1)
-    cols = torch.arange(w, device=depth.device, dtype=depth.dtype).view(1, 1, 1, w)
+    # Each pixel's world point is origin + z * ray, with the ray R K^-1 (u, v, 1) computed once
+    # per camera (not per image when the cameras are fixed): one fused pass over the pixels.
+    # No return gives z = NaN, so its point is NaN with no masking pass.
+    rays, origins = _camera_rays(intrinsics.to(depth), cam_to_world.to(depth), h, w)
+    z = depth.masked_fill(~valid, float("nan"))
+    world = torch.addcmul(origins[:, :, None, None, :], z[..., None], rays)
+    return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
+
+
+def _camera_rays(intrinsics: Tensor, cam_to_world: Tensor, h: int, w: int) -> tuple[Tensor, Tensor]:
+    """World-frame rays of unit depth (B', V, H, W, 3) and camera origins (B', V, 3); B' = 1
+    when every image shares its camera's matrices (given once, or expanded over the batch)."""
+
+    def shared(matrix: Tensor) -> bool:
+        return matrix.dim() == 3 or matrix.shape[0] == 1 or matrix.stride(0) == 0
+
+    if shared(intrinsics) and shared(cam_to_world):
+        intrinsics, cam_to_world = intrinsics.reshape(-1, *intrinsics.shape[-3:])[:1], cam_to_world.reshape(
+            -1, *cam_to_world.shape[-3:]
+        )[:1]
+    else:
+        batch = max(intrinsics.shape[0] if intrinsics.dim() == 4 else 1, cam_to_world.shape[0])
+        v = intrinsics.shape[-3]
+        intrinsics, cam_to_world = intrinsics.expand(batch, v, 3, 3), cam_to_world.expand(batch, v, 4, 4)
+    rows = torch.arange(h, device=intrinsics.device, dtype=intrinsics.dtype).view(1, 1, h, 1)
+    cols = torch.arange(w, device=intrinsics.device, dtype=intrinsics.dtype).view(1, 1, 1, w)
     fx, fy = intrinsics[..., 0, 0, None, None], intrinsics[..., 1, 1, None, None]
     cx, cy = intrinsics[..., 0, 2, None, None], intrinsics[..., 1, 2, None, None]
-    cam = torch.stack([(cols - cx) * z / fx, (rows - cy) * z / fy, z], dim=-1)  # (B, V, H, W, 3)
-    rot, trans = cam_to_world[..., :3, :3], cam_to_world[..., :3, 3]
-    world = torch.einsum("bvij,bvhwj->bvhwi", rot, cam) + trans[:, :, None, None, :]
-    world = torch.where(valid[..., None], world, torch.zeros_like(world))
-    return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
+    x, y = (cols - cx) / fx, (rows - cy) / fy  # (B', V, 1, W), (B', V, H, 1): camera-frame ray at z = 1
+    rot = cam_to_world[..., :3, :3]  # columns: the camera's axes in the world frame
+    axis = [rot[..., :, j][:, :, None, None, :] for j in range(3)]  # (B', V, 1, 1, 3) each
+    rays = x[..., None] * axis[0] + y[..., None] * axis[1] + axis[2]
+    return rays, cam_to_world[..., :3, 3]
 
 
 def finite_points(points: Tensor) -> Tensor:
@@ -106,6 +128,26 @@ def crop(points: Tensor, valid: Tensor, low: Tensor, high: Tensor) -> Tensor:
         coordinate = points[..., axis]
         inside &= (coordinate >= low[axis]) & (coordinate <= high[axis])
     return inside
+
+
+def compact(points: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
+    """Each cloud's valid points moved to its front in their order, the rest dropped.
+
+    Args:
+        points: (B, N, C). valid: (B, N).
+    Returns:
+        points (B, M, C), M the largest valid count, rows past a cloud's count NaN; and valid
+        (B, M). Unchanged when some cloud has every point valid.
+    """
+    counts = valid.sum(dim=-1)
+    size = int(counts.max()) if len(counts) else 0
+    if size == points.shape[1]:
+        return points, valid
+    kept = torch.arange(size, device=points.device)[None, :] < counts[:, None]
+    out = points.new_full((points.shape[0], size, points.shape[-1]), float("nan"))
+    # masked_scatter_ fills the kept slots in row-major order: row by row, as points[valid] lists them.
+    out.masked_scatter_(kept[..., None].expand_as(out), points[valid])
+    return out, kept
 
 
 def voxel_downsample(

@@ -11,7 +11,7 @@ import math
 from collections.abc import Sequence
 
 import torch
-from einops import rearrange
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 
@@ -46,6 +46,15 @@ class Conv1dBlock(nn.Sequential):
             nn.Mish(),
         )
 
+    def forward(self, x: Tensor) -> Tensor:
+        """(B, in_ch, H) -> (B, out_ch, H)."""
+        # The layers' functions on their parameters: a policy call runs this block ~25 times on
+        # tiny (B, C, H) tensors, where each submodule call's own overhead costs about as much
+        # as the convolution.
+        conv, norm, _ = self
+        out = F.conv1d(x, conv.weight, conv.bias, padding=conv.padding)
+        return F.mish(F.group_norm(out, norm.num_groups, norm.weight, norm.bias, norm.eps))
+
 
 class ConditionalResidualBlock1d(nn.Module):
     """Two conv blocks with FiLM (per-channel scale and bias) from the condition in between."""
@@ -57,12 +66,19 @@ class ConditionalResidualBlock1d(nn.Module):
         self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * out_ch))
         self.residual = nn.Conv1d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
 
-    def forward(self, x: Tensor, cond: Tensor) -> Tensor:
-        """x: (B, in_ch, H), cond: (B, cond_dim) -> (B, out_ch, H)."""
+    def forward(self, x: Tensor, cond: Tensor, cond_activated: Tensor | None = None) -> Tensor:
+        """x: (B, in_ch, H), cond: (B, cond_dim) -> (B, out_ch, H).
+
+        ``cond_activated``: ``mish(cond)`` when the caller has it (every block of the U-Net
+        applies the same Mish to the same condition, so it computes it once).
+        """
         out = self.block1(x)
-        scale, bias = rearrange(self.film(cond), "b (two c) -> two b c 1", two=2)
-        out = self.block2(scale * out + bias)
-        return out + self.residual(x)
+        film = self.film[1]
+        cond_activated = F.mish(cond) if cond_activated is None else cond_activated
+        scale, bias = F.linear(cond_activated, film.weight, film.bias).unsqueeze(-1).chunk(2, dim=1)
+        out = self.block2(torch.addcmul(bias, scale, out))
+        residual = self.residual
+        return out + (x if isinstance(residual, nn.Identity) else F.conv1d(x, residual.weight, residual.bias))
 
 
 class ConditionalUnet1d(nn.Module):
@@ -146,17 +162,19 @@ class ConditionalUnet1d(nn.Module):
             (B, H, out_dim).
         """
         film = torch.cat([self.time_encoder(time), cond], dim=-1)
-        h = rearrange(x, "b h d -> b d h")
+        act = F.mish(film)
+        h = x.transpose(1, 2)  # (B, D, H)
         skips = []
         for res1, res2, downsample in self.down:
-            h = res2(res1(h, film), film)
+            h = res2(res1(h, film, act), film, act)
             skips.append(h)
             h = downsample(h)
         for res in self.mid:
-            h = res(h, film)
+            h = res(h, film, act)
         # Up level i joins the skip of the same length: the deepest first; the full-length
         # skip of level 0 is not joined (as in Diffusion Policy).
         for (res1, res2, upsample), skip in zip(self.up, reversed(skips[1:]), strict=True):
             h = torch.cat([h, skip], dim=1)
-            h = upsample(res2(res1(h, film), film))
-        return rearrange(self.final(h), "b d h -> b h d")
+            h = upsample(res2(res1(h, film, act), film, act))
+        block, out = self.final
+        return F.conv1d(block(h), out.weight, out.bias).transpose(1, 2)

@@ -142,6 +142,14 @@ class _CloudStep(ObservationProcessorStep):
 # --------------------------------------------------------------------------- depth
 
 
+def _stack_matrices(matrices: list[Tensor]) -> Tensor:
+    """(batch, V, n, n) from V (batch, 1, n, n) camera matrices; a camera's matrix fixed for the
+    whole batch stays a stride-0 expansion, so the cameras' rays are computed once, not per image."""
+    if all(m.stride(0) == 0 for m in matrices):
+        return torch.cat([m[:1] for m in matrices], dim=1).expand(matrices[0].shape[0], -1, -1, -1)
+    return torch.cat(matrices, dim=1)
+
+
 @dataclass
 class DepthCamera:
     """One depth camera of :class:`DepthToPointCloudStep`.
@@ -232,7 +240,7 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                 f"depth to points: {len(self.cameras)} cameras are configured but the observation lacks "
                 f"{missing}; its keys are {sorted(observation)}."
             )
-        clouds, valids, lead = [], [], None
+        depths, intrinsics, extrinsics, lead = [], [], [], None
         for camera in self.cameras:
             depth = torch.as_tensor(observation[camera.depth_key])
             if camera.depth_channel:
@@ -261,24 +269,40 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                     f"depth to points: camera '{camera.depth_key}' gave an empty depth image (shape "
                     f"{tuple(observation[camera.depth_key].shape)}, {h} x {w} pixels)."
                 )
-            depth = depth.reshape(-1, 1, h, w).to(torch.float32) * self.depth_scale
-            batch = depth.shape[0]
-            intrinsics = self._matrix(observation, camera.intrinsics, camera.intrinsics_key, 3, batch, camera)
-            extrinsics = self._matrix(
-                observation, camera.cam_to_world, camera.cam_to_world_key, 4, batch, camera
+            depths.append(depth.reshape(-1, h, w))
+            batch = depths[-1].shape[0]
+            intrinsics.append(self._matrix(observation, camera.intrinsics, camera.intrinsics_key, 3, batch, camera))
+            extrinsics.append(
+                self._matrix(observation, camera.cam_to_world, camera.cam_to_world_key, 4, batch, camera)
             )
-            points, valid = pc.depth_to_points(depth, intrinsics, extrinsics, self.max_depth, self.min_depth)
+        if len({d.shape for d in depths}) == 1:
+            # Cameras of one size back-project together: no per-camera clouds to concatenate.
+            groups = [list(range(len(depths)))]
+        else:
+            groups = [[i] for i in range(len(depths))]
+        clouds, valids = [], []
+        for group in groups:
+            depth = torch.stack([depths[i] for i in group], dim=1).to(torch.float32) * self.depth_scale
+            points, valid = pc.depth_to_points(
+                depth,
+                _stack_matrices([intrinsics[i] for i in group]),
+                _stack_matrices([extrinsics[i] for i in group]),
+                self.max_depth,
+                self.min_depth,
+            )
             if self.use_color:
-                points = torch.cat(
-                    [points, self._colors(observation[camera.color_key], camera, batch, h, w)], -1
-                )
+                batch, h, w = depths[group[0]].shape
+                colors = [self._colors(observation[self.cameras[i].color_key], self.cameras[i], batch, h, w) for i in group]
+                points = torch.cat([points, torch.cat(colors, dim=1)], -1)
             clouds.append(points)
             valids.append(valid)
-        points, valid = torch.cat(clouds, dim=1), torch.cat(valids, dim=1)
+        points = clouds[0] if len(clouds) == 1 else torch.cat(clouds, dim=1)
+        valid = valids[0] if len(valids) == 1 else torch.cat(valids, dim=1)
         pc.check_not_empty(
             valid, f"depth to points (no valid depth in {[c.depth_key for c in self.cameras]})"
         )
-        observation[self.output_key] = join_missing(points, valid, lead)
+        # Pixels without a return are already NaN rows (depth_to_points).
+        observation[self.output_key] = points.reshape(*lead, *points.shape[-2:])
         return observation
 
     def _matrix(self, observation, fixed, key, size: int, batch: int, camera: DepthCamera) -> Tensor:
@@ -363,7 +387,9 @@ class PointCloudCropStep(PassFeatures, _CloudStep):
         return f"the workspace crop to low={list(self.low)}, high={list(self.high)}"
 
     def process(self, points: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
-        return points, pc.crop(points, valid, torch.tensor(self.low), torch.tensor(self.high))
+        # Only the points inside move on: the box holds a fraction of a depth image's pixels,
+        # and every later step then reads that fraction.
+        return pc.compact(points, pc.crop(points, valid, torch.tensor(self.low), torch.tensor(self.high)))
 
     def get_config(self) -> dict[str, Any]:
         return {"low": list(self.low), "high": list(self.high), "key": self.key}

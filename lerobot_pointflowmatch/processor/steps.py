@@ -45,8 +45,7 @@ class PointCloudInputStep(PassFeatures, ObservationProcessorStep):
 
     Points with a NaN or infinite coordinate: with ``allow_missing_points`` (set when the
     pipeline has a sampling step) they are missing points (organized clouds from ROS or
-    RealSense mark pixels without a return that way): the row becomes NaN and the
-    downstream steps drop it. Without it they are an error, since they would reach the
+    RealSense mark pixels without a return that way) that the downstream steps drop. Without it they are an error, since they would reach the
     network. A non-finite colour on a finite point is always an error.
 
     When the cloud is not at ``pointcloud_key`` it is moved there from the first of
@@ -81,11 +80,8 @@ class PointCloudInputStep(PassFeatures, ObservationProcessorStep):
         if cloud.ndim == 2:
             cloud = cloud.unsqueeze(0)
         if self.allow_missing_points and cloud.is_floating_point():
-            missing = ~finite_points(cloud)[..., None]
-            if bool(missing.any()):
-                cloud = torch.where(missing, torch.full_like(cloud, float("nan")), cloud)
             check_pointcloud(cloud, self.point_dim, self.pointcloud_key, finite=False)
-            if not bool(torch.isfinite(cloud[..., 3:])[~missing.squeeze(-1)].all()):
+            if cloud.shape[-1] > 3 and not bool(torch.isfinite(cloud[..., 3:])[finite_points(cloud)].all()):
                 raise ValueError(f"'{self.pointcloud_key}' has NaN or infinite colours on valid points.")
         else:
             check_pointcloud(cloud, self.point_dim, self.pointcloud_key)

@@ -48,6 +48,41 @@ def test_depth_to_points_inverts_a_pinhole_projection():
     torch.testing.assert_close(cam[m, 2], depth.flatten()[m])
 
 
+def test_depth_to_points_takes_per_image_or_shared_cameras_alike():
+    """Matrices per image (a moving camera) or one per camera (fixed, given once or expanded
+    over the batch) give each image the points of its own camera; no return is a NaN row."""
+    g = torch.Generator().manual_seed(2)
+    depth = 0.5 + torch.rand(3, 2, 5, 7, generator=g)
+    depth[1, 0, 2, 3] = 0.0
+    K = torch.tensor([[6.0, 0, 3], [0, 6.0, 2], [0, 0, 1]]).expand(3, 2, 3, 3).clone()
+    K[2, 1, 0, 0] = 9.0
+    T = torch.eye(4).expand(3, 2, 4, 4).clone()
+    T[1, :, :3, 3] = torch.tensor([0.3, -0.1, 0.2])
+    T[2, 0, :3, :3] = torch.tensor([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    points, valid = pc.depth_to_points(depth, K, T)
+    for b in range(3):
+        alone, alone_valid = pc.depth_to_points(depth[b : b + 1], K[b], T[b])
+        torch.testing.assert_close(points[b : b + 1], alone, equal_nan=True)
+        assert torch.equal(valid[b : b + 1], alone_valid)
+    assert int((~valid).sum()) == 1 and bool(points[~valid].isnan().all())
+    shared, _ = pc.depth_to_points(depth, K[0].expand(3, 2, 3, 3), T[0].expand(3, 2, 4, 4))
+    once, _ = pc.depth_to_points(depth, K[0], T[0])
+    torch.testing.assert_close(shared, once, equal_nan=True)
+    torch.testing.assert_close(shared[0], points[0], equal_nan=True)
+
+
+def test_compact_moves_the_valid_points_first_in_their_order():
+    points, valid = coloured_cloud(batch=3, n=50)
+    out, kept = pc.compact(points, valid)
+    counts = valid.sum(-1)
+    assert out.shape == (3, int(counts.max()), 6) and torch.equal(kept.sum(-1), counts)
+    for b in range(3):
+        assert torch.equal(out[b, : counts[b]], points[b][valid[b]]) and bool(out[b, counts[b] :].isnan().all())
+    valid[1] = True
+    same, same_valid = pc.compact(points, valid)
+    assert same is points and same_valid is valid
+
+
 def test_depth_to_points_rejects_mismatched_cameras():
     with pytest.raises(ValueError, match="2 depth images but 3 intrinsics"):
         pc.depth_to_points(torch.ones(1, 2, 4, 4), torch.eye(3).expand(3, 3, 3), torch.eye(4).expand(2, 4, 4))

@@ -331,7 +331,12 @@ def test_crop_keeps_the_box_and_empty_crop_names_the_step():
     low, high = (-0.1, -0.1, -0.1), (0.2, 0.2, 0.2)
     out = pcs.PointCloudCropStep(low=low, high=high).observation({KEY: clouds.clone()})[KEY]
     inside = ((clouds >= torch.tensor(low)) & (clouds <= torch.tensor(high))).all(-1)
-    assert torch.equal(torch.isfinite(out).all(-1), inside)
+    # Each cloud's points inside, in their order, first; NaN rows after (the largest count sets the size).
+    counts = inside.sum(-1)
+    assert out.shape == (len(clouds), int(counts.max()), 3)
+    for b in range(len(clouds)):
+        assert torch.equal(out[b, : counts[b]], clouds[b][inside[b]])
+        assert bool(out[b, counts[b] :].isnan().all())
     with pytest.raises(
         EmptyPointCloudError, match=r"empty after the workspace crop to low=\[5.0, 5.0, 5.0\]"
     ):
