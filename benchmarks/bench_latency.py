@@ -9,11 +9,12 @@
 
 Rows (``--configs``; ``--list`` prints them):
 
-- ``pfm_metaworld_k{1,2,D}``: PointFlowMatch at the Meta-World preset, the ``metaworld``
+- ``pfm_metaworld_k{1,2,D,10}``: PointFlowMatch at the Meta-World preset, the ``metaworld``
   budget's policy flags (benchmarking/pfm_benchmark/budgets.py: horizon 4, n_obs_steps 2,
   n_action_steps 3; it sets no width, so the widths are the config's defaults), 512 points,
-  DP3's 9-D state and Meta-World's 4-D action; D is the config's default num_inference_steps.
-- ``pfm_cpu_k{1,2,D}``: PointFlowMatch at the Panda CPU preset (configs/cpu.json), 256 points,
+  DP3's 9-D state and Meta-World's 4-D action; D is the preset's num_inference_steps (1), 10
+  the presets' earlier one.
+- ``pfm_cpu_k{1,2,D,10}``: PointFlowMatch at the Panda CPU preset (configs/cpu.json), 256 points,
   the 10-D end effector (xyz, rot6d, gripper) as state and action; D is the preset's k.
 - ``diffusion_dp3``: LeRobot's ``diffusion`` in a DP3-like setting: the Meta-World budget's
   diffusion flags (U-Net widths 64, 128, the same chunking as above, 84 px crop of a 96 px
@@ -102,6 +103,7 @@ CLOUD_KEY = "observation.pointcloud"
 MIN_CALLS = 50  # fewer timed calls make the 90th percentile meaningless (--quick excepted)
 PANDA_DIM = 10  # the Panda's end effector: xyz, rot6d, gripper (state and action)
 IMAGE_SIZE = 96  # diffusion's camera image side (px): the benchmark budgets' image_size
+OLD_DEFAULT_K = 10  # the presets' k before the k sweeps set it to 1: a row beside the default
 
 
 # ----------------------------------------------------------------------------- presets
@@ -205,7 +207,7 @@ def case_specs(device: str = "cpu") -> dict[str, CaseSpec]:
         ("metaworld", mw_pfm, 512, metaworld.STATE_DIM, metaworld.ACTION_DIM, mw_layout),
         ("cpu", cpu, 256, PANDA_DIM, PANDA_DIM, EE_SPEC),
     ):
-        for k in dict.fromkeys((1, 2, default_k(base))):
+        for k in dict.fromkeys((1, 2, default_k(base), OLD_DEFAULT_K)):
             label = "Meta-World preset (metaworld budget)" if preset == "metaworld" else "Panda CPU preset"
             specs.append(
                 CaseSpec(

@@ -48,6 +48,23 @@ def record_command(settings: Settings, task: str, data_dir: Path) -> list[str]:
     ]  # fmt: skip
 
 
+# Velocity and noise predictions need several integration steps (their k sweeps, docs/RESULTS*.md);
+# the presets' k = 1 is for the clean chunk. Where a budget sets no k they keep this one, the k
+# their earlier records were made at, so that their main evaluation means what it meant.
+MULTI_STEP_K = 10
+
+
+def multi_step_flags(settings: Settings, method: Method) -> tuple[str, ...]:
+    """``--policy.num_inference_steps=10`` for a method predicting velocities or noise, unless the
+    budget or the method sets k itself; nothing for the clean chunk."""
+    if method.prediction in (None, "sample"):
+        return ()
+    flags = (*settings.pfm_flags, *settings.objective_flags.get(method.objective, ()), *method.policy_flags)
+    if any(flag.startswith("--policy.num_inference_steps=") for flag in flags):
+        return ()
+    return (f"--policy.num_inference_steps={MULTI_STEP_K}",)
+
+
 def train_command(
     settings: Settings, method: Method, task: str, seed: int, data_dir: Path, out: Path
 ) -> list[str]:
@@ -64,6 +81,7 @@ def train_command(
             *settings.pfm_flags,
             *settings.objective_flags.get(method.objective, ()),
             *method.own_flags,
+            *multi_step_flags(settings, method),
         ]
     else:
         policy = [f"--policy.type={method.policy_type}", *IMAGE_BASELINE_FLAGS, *settings.diffusion_flags]

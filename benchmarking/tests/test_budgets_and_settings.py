@@ -235,3 +235,18 @@ def test_the_gripper_weight_variant_changes_only_the_gripper_weight_of_ddim_nois
     layout = ActionLayout.parse(layout_flag.split("=", 1)[1])
     weight_1 = tuple(dataclasses.replace(b, weight=1.0) if b.kind == GRIPPER else b for b in EE_LAYOUT.blocks)
     assert layout.blocks == weight_1 and layout.blocks != EE_LAYOUT.blocks
+
+
+def test_velocity_and_noise_predictions_keep_several_inference_steps():
+    """The presets' k = 1 is for the clean chunk; methods predicting velocities or noise train
+    with k = 10 (their main evaluation's k) unless the budget sets k (the paper's 50)."""
+
+    def k_flags(settings, method):
+        flags = commands.train_command(settings, METHODS[method], "t", 0, Path("d"), Path("o"))
+        return [f for f in flags if f.startswith("--policy.num_inference_steps=")]
+
+    panda = settings_of("--budget", "cpu_long")
+    assert k_flags(panda, "pfm_cfm") == [] and k_flags(panda, "pfm_ddim_sample") == []
+    for method in ("pfm_cfm_velocity", "pfm_ddim", "pfm_cfm_so3_velocity", "pfm_ddim_gripper1"):
+        assert k_flags(panda, method) == ["--policy.num_inference_steps=10"], method
+    assert k_flags(settings_of("--budget", "paper"), "pfm_cfm_velocity") == ["--policy.num_inference_steps=50"]

@@ -258,6 +258,8 @@ def check_not_empty(valid: Tensor, step: str, offset: int = 0) -> None:
 
     ``offset`` is added to the reported batch indices (for a chunk of a larger batch).
     """
+    if bool(valid.any(dim=-1).all()):  # a boolean reduction: far cheaper than counting
+        return
     counts = valid.sum(dim=-1)
     if bool((counts == 0).any()):
         empty = (torch.nonzero(counts == 0).flatten() + offset).tolist()

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 NORMS = ("batch", "layer", "none")
@@ -74,16 +75,20 @@ class PointNetEncoder(nn.Module):
         x = points.reshape(-1, n_points, channels)
         last = len(self.point_layers) - 1
         for i, (layer, norm) in enumerate(zip(self.point_layers, self.point_norms, strict=True)):
-            x = layer(x)
+            # Functions on the layers' parameters where a module call would add overhead
+            # comparable to a small batch's arithmetic (one cloud at inference).
+            x = F.linear(x, layer.weight, layer.bias)
             if self.norm_kind == "batch":
                 # BatchNorm1d normalizes over every point of every cloud in the batch.
                 x = norm(x.flatten(0, 1)).view_as(x)
-            else:
-                x = norm(x)
+            elif self.norm_kind == "layer":
+                x = F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
             if i < last:
                 x = torch.relu(x)
         # max, not amax: on a CPU amax's backward (which splits the gradient among tied points)
         # costs more than the rest of the encoder's; max gives a tie's gradient to one point, and
         # tied points (duplicates, as in a padded cloud) give the weights the same gradient.
         x = x.max(dim=1).values
-        return self.head(x).reshape(*lead, self.out_dim)
+        for layer in self.head[1::2]:  # (Mish, Linear) pairs
+            x = F.linear(F.mish(x), layer.weight, layer.bias)
+        return x.reshape(*lead, self.out_dim)

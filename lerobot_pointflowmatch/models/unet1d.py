@@ -36,6 +36,72 @@ class SinusoidalTimeEmbedding(nn.Module):
         return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+# A convolution without autograd over at most this many steps, whose dense matrix has at most
+# this many elements, runs as one matrix product (see conv).
+DENSE_MAX_LENGTH = 8
+DENSE_MAX_ELEMENTS = 1 << 20
+
+
+def conv(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor) -> Tensor:
+    """``layer(x)`` for x (B, C_in, L) -> (B, C_out, L_out).
+
+    Without autograd (inference) and for short sequences it is one matrix product of the
+    flattened input with the layer's dense (C_in * L, C_out * L_out) matrix, which is derived
+    from the weights once per weight version and length, then kept on the layer. A policy call
+    runs about 35 convolutions on (1, C, <= 4) inputs, where conv1d's own overhead is several
+    times its arithmetic. Otherwise (training, long sequences) it is torch's convolution.
+    """
+    length = x.shape[-1]
+    if torch.is_grad_enabled() or length > DENSE_MAX_LENGTH:
+        return _convolve(layer, x)
+    dense = _dense_matrix(layer, x.shape[1], length, x)
+    if dense is None:
+        return _convolve(layer, x)
+    matrix, bias = dense
+    out = torch.addmm(bias, x.reshape(x.shape[0], -1), matrix)
+    return out.view(x.shape[0], layer.out_channels, -1)
+
+
+def _convolve(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor) -> Tensor:
+    """The layer's convolution called as a function (a module call costs as much on tiny inputs)."""
+    if isinstance(layer, nn.ConvTranspose1d):
+        return F.conv_transpose1d(
+            x, layer.weight, layer.bias, layer.stride, layer.padding, layer.output_padding, layer.groups, layer.dilation
+        )
+    return F.conv1d(x, layer.weight, layer.bias, layer.stride, layer.padding, layer.dilation, layer.groups)
+
+
+def _dense_matrix(
+    layer: nn.Conv1d | nn.ConvTranspose1d, channels: int, length: int, like: Tensor
+) -> tuple[Tensor, Tensor] | None:
+    """(C_in * L, C_out * L_out) matrix and (C_out * L_out,) bias of ``layer`` on length-L
+    inputs, from the layer's cache or built now; None when the matrix would be too large."""
+    weight, bias = layer.weight, layer.bias
+    key = (weight.data_ptr(), weight._version, None if bias is None else (bias.data_ptr(), bias._version),
+           like.dtype, like.device)  # fmt: skip
+    cache = layer.__dict__.setdefault("_dense_by_length", {})
+    hit = cache.get(length)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    out_length = _convolve(layer, like.new_zeros(1, channels, length)).shape[-1]
+    if channels * length * layer.out_channels * out_length > DENSE_MAX_ELEMENTS:
+        cache[length] = (key, None)
+        return None
+    with torch.inference_mode(False), torch.no_grad():
+        # The layer applied to every unit input gives the matrix's rows exactly: each output is one
+        # weight times 1 plus zeros.
+        eye = torch.eye(channels * length, dtype=like.dtype, device=like.device).view(-1, channels, length)
+        no_bias = _convolve(layer, eye) - (0 if bias is None else bias.detach()[:, None])
+        matrix = no_bias.reshape(channels * length, -1).contiguous()
+        flat_bias = (
+            torch.zeros(matrix.shape[1], dtype=like.dtype, device=like.device)
+            if bias is None
+            else bias.detach().to(like).repeat_interleave(out_length)
+        )
+    cache[length] = (key, (matrix, flat_bias))
+    return matrix, flat_bias
+
+
 class Conv1dBlock(nn.Sequential):
     """Conv1d -> GroupNorm -> Mish, length preserving."""
 
@@ -51,8 +117,8 @@ class Conv1dBlock(nn.Sequential):
         # The layers' functions on their parameters: a policy call runs this block ~25 times on
         # tiny (B, C, H) tensors, where each submodule call's own overhead costs about as much
         # as the convolution.
-        conv, norm, _ = self
-        out = F.conv1d(x, conv.weight, conv.bias, padding=conv.padding)
+        layer, norm, _ = self
+        out = conv(layer, x)
         return F.mish(F.group_norm(out, norm.num_groups, norm.weight, norm.bias, norm.eps))
 
 
@@ -78,7 +144,7 @@ class ConditionalResidualBlock1d(nn.Module):
         scale, bias = F.linear(cond_activated, film.weight, film.bias).unsqueeze(-1).chunk(2, dim=1)
         out = self.block2(torch.addcmul(bias, scale, out))
         residual = self.residual
-        return out + (x if isinstance(residual, nn.Identity) else F.conv1d(x, residual.weight, residual.bias))
+        return out + (x if isinstance(residual, nn.Identity) else conv(residual, x))
 
 
 class ConditionalUnet1d(nn.Module):
@@ -161,20 +227,22 @@ class ConditionalUnet1d(nn.Module):
         Returns:
             (B, H, out_dim).
         """
-        film = torch.cat([self.time_encoder(time), cond], dim=-1)
+        embed, hidden, _, out = self.time_encoder
+        time_features = F.linear(F.mish(F.linear(embed(time), hidden.weight, hidden.bias)), out.weight, out.bias)
+        film = torch.cat([time_features, cond], dim=-1)
         act = F.mish(film)
         h = x.transpose(1, 2)  # (B, D, H)
         skips = []
         for res1, res2, downsample in self.down:
             h = res2(res1(h, film, act), film, act)
             skips.append(h)
-            h = downsample(h)
+            h = h if isinstance(downsample, nn.Identity) else conv(downsample, h)
         for res in self.mid:
             h = res(h, film, act)
         # Up level i joins the skip of the same length: the deepest first; the full-length
         # skip of level 0 is not joined (as in Diffusion Policy).
         for (res1, res2, upsample), skip in zip(self.up, reversed(skips[1:]), strict=True):
             h = torch.cat([h, skip], dim=1)
-            h = upsample(res2(res1(h, film, act), film, act))
+            h = conv(upsample, res2(res1(h, film, act), film, act))
         block, out = self.final
-        return F.conv1d(block(h), out.weight, out.bias).transpose(1, 2)
+        return conv(out, block(h)).transpose(1, 2)

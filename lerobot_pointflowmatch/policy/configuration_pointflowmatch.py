@@ -92,7 +92,10 @@ class PointFlowMatchConfig(PreTrainedConfig):
             outputs an angular velocity (3 values) per rot6d block) or "ddim" (the paper's
             diffusion baseline, see ``flows/ddim.py``).
         num_inference_steps: k >= 1 Euler steps (DDIM steps for "ddim", at most its
-            ``train_steps``) at inference; change it at eval time freely.
+            ``train_steps``) at inference; change it at eval time freely. The default, 1, is
+            for predicting the clean chunk (the default objective), whose success at k = 1 is
+            within the seeds' noise of the best k on the Panda tasks and Meta-World (configs/
+            README.md); velocity and noise predictions need several steps (k = 10).
         mask_loss_for_padding: ignore action steps past the episode end. Off by default:
             LeRobot pads by repeating the last frame, which teaches the policy to stop.
         gripper_range: (low, high), low < high: after unnormalization every gripper block is
@@ -139,7 +142,7 @@ class PointFlowMatchConfig(PreTrainedConfig):
     action_layout: str = ""
 
     objective: ObjectiveConfig = field(default_factory=CFMConfig)  # or, in Python, a registered name
-    num_inference_steps: int = 10
+    num_inference_steps: int = 1
     mask_loss_for_padding: bool = False
     gripper_range: tuple[float, float] | None = None
 
