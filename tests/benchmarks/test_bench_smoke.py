@@ -1,4 +1,4 @@
-"""Smoke tests of benchmarks/bench_latency.py and benchmarks/bench_gpu.py: each runs its
+"""Smoke tests of benchmarks/bench_latency.py, bench_scaling.py and bench_gpu.py: each runs its
 ``--quick`` mode in a subprocess (this interpreter, offline, from a temporary directory) and
 the printed table and the ``--json`` record are checked: the expected rows, positive finite
 times, and no part of a call's time above its total.
@@ -112,6 +112,26 @@ def test_bench_latency_quick(tmp_path: Path) -> None:
     assert (diffusion["horizon"], diffusion["n_obs_steps"], diffusion["n_action_steps"]) == (4, 2, 3)
     assert diffusion["k"] == 10 and diffusion["policy"] == "diffusion"
     assert all((row["calls"], row["warmup"], row["time_capped"]) == (3, 2, False) for row in record["rows"])
+
+
+def test_bench_scaling_quick(tmp_path: Path) -> None:
+    """Every axis value a row; calls where a robot makes them (not the batch axis); the plot."""
+    out, png = tmp_path / "scaling.json", tmp_path / "scaling.png"
+    stdout = run_script("bench_scaling.py", ["--quick", "--threads", "1", "--json", str(out), "--plot", str(png)], tmp_path)
+    record = json.loads(out.read_text())
+    check_environment(record)
+    rows = record["rows"]
+    assert [(r["axis"], r["value"]) for r in rows] == [
+        ("points", 32), ("points", 64), ("horizon", 4), ("horizon", 8), ("batch", 2), ("batch", 4)
+    ]  # fmt: skip
+    for row in rows:
+        assert math.isfinite(row["train_step_ms"]) and row["train_step_ms"] > 0, row
+        assert ("call_ms" in row) == (row["axis"] != "batch"), row
+        if "call_ms" in row:
+            call = row["call_ms"]
+            assert 0 < call["encoder"] <= call["total"] and 0 < call["unet"] <= call["total"], row
+    assert len(table_rows(stdout, "axis")) == 3  # the table's first column: one row per axis name
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bench_gpu_quick_on_cpu(tmp_path: Path) -> None:
