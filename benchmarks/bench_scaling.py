@@ -12,7 +12,9 @@ One axis changes at a time, the others at the preset (256 points, horizon 16, ba
   should grow linearly in N; the U-Net does not see N.
 - horizon H = 4, 16, 32: the U-Net's convolutions run over H steps (H/2, H/4 at the deeper
   levels), so a U-Net step should grow at most linearly in H; at these tiny lengths the fixed
-  cost per layer dominates.
+  cost per layer dominates. At inference a convolution over at most 8 steps runs as one
+  matrix product (``models/unet1d.py``, ``conv``), so H = 32's first levels take torch's
+  convolution and its deeper ones the product: two code paths along this axis.
 - batch B = 8, 32, 128 (the training step only; a robot's call is batch 1): linear in B once the
   per-operation overhead is amortized.
 
@@ -56,7 +58,10 @@ GROWTH = {
 
 def call_ms(settings: dict[str, int], threads: int, calls: int) -> dict[str, float]:
     """Median ms of one chunk-predicting call at ``settings``: total, encoder and U-Net."""
-    base = preset_policy("cpu") | {"horizon": settings["horizon"], "n_action_steps": min(8, settings["horizon"])}
+    base = preset_policy("cpu") | {
+        "horizon": settings["horizon"],
+        "n_action_steps": min(8, settings["horizon"]),
+    }
     spec = CaseSpec(
         f"scaling_{settings['points']}_{settings['horizon']}",
         "PointFlowMatch, Panda CPU preset",
@@ -83,7 +88,9 @@ def train_step_ms(settings: dict[str, int], repeats: int) -> float:
     return 1e3 * median_seconds(train_step_of(policy, batch), repeats)
 
 
-def run(args: argparse.Namespace, axes: dict[str, tuple[int, ...]], base: dict[str, int]) -> list[dict[str, Any]]:
+def run(
+    args: argparse.Namespace, axes: dict[str, tuple[int, ...]], base: dict[str, int]
+) -> list[dict[str, Any]]:
     rows = []
     for axis, values in axes.items():
         for value in values:
@@ -121,7 +128,9 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         else:
             cells = ["–"] * 5
         train = [f"{row['train_step_ms']:.0f}", ratio(rows, row, lambda r: r["train_step_ms"])]
-        print(f"| {row['axis']} | {row['value']} | " + " | ".join([*cells, *train, GROWTH[row["axis"]]]) + " |")
+        print(
+            f"| {row['axis']} | {row['value']} | " + " | ".join([*cells, *train, GROWTH[row["axis"]]]) + " |"
+        )
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
@@ -173,7 +182,13 @@ def main(argv: list[str] | None = None) -> None:
     print_table(rows)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        record = {"benchmark": "bench_scaling", **environment("cpu"), "threads": args.threads, "base": base, "rows": rows}
+        record = {
+            "benchmark": "bench_scaling",
+            **environment("cpu"),
+            "threads": args.threads,
+            "base": base,
+            "rows": rows,
+        }
         args.json.write_text(json.dumps(record, indent=1) + "\n")
     if args.plot:
         plot(rows, args.plot)

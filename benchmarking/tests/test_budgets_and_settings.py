@@ -249,4 +249,6 @@ def test_velocity_and_noise_predictions_keep_several_inference_steps():
     assert k_flags(panda, "pfm_cfm") == [] and k_flags(panda, "pfm_ddim_sample") == []
     for method in ("pfm_cfm_velocity", "pfm_ddim", "pfm_cfm_so3_velocity", "pfm_ddim_gripper1"):
         assert k_flags(panda, method) == ["--policy.num_inference_steps=10"], method
-    assert k_flags(settings_of("--budget", "paper"), "pfm_cfm_velocity") == ["--policy.num_inference_steps=50"]
+    assert k_flags(settings_of("--budget", "paper"), "pfm_cfm_velocity") == [
+        "--policy.num_inference_steps=50"
+    ]

@@ -64,6 +64,11 @@ def depth_to_points(
         raise ValueError(
             f"{v} depth images but {intrinsics.shape[-3]} intrinsics and {cam_to_world.shape[-3]} extrinsics."
         )
+    for name, matrix in (("intrinsics", intrinsics), ("cam_to_world", cam_to_world)):
+        if matrix.dim() == 4 and matrix.shape[0] not in (1, b):
+            raise ValueError(
+                f"{name} has {matrix.shape[0]} batch entries for {b} depth images: give 1 or {b}."
+            )
     valid = torch.isfinite(depth) & (depth > 0)
     if max_depth is not None:
         valid &= depth <= max_depth
@@ -72,29 +77,31 @@ def depth_to_points(
     # Each pixel's world point is origin + z * ray, with the ray R K^-1 (u, v, 1) computed once
     # per camera (not per image when the cameras are fixed): one fused pass over the pixels.
     # No return gives z = NaN, so its point is NaN with no masking pass.
-    rays, origins = _camera_rays(intrinsics.to(depth), cam_to_world.to(depth), h, w)
+    rays, origins = _camera_rays(intrinsics, cam_to_world, b, h, w, depth)
     z = depth.masked_fill(~valid, float("nan"))
     world = torch.addcmul(origins[:, :, None, None, :], z[..., None], rays)
     return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
 
 
-def _camera_rays(intrinsics: Tensor, cam_to_world: Tensor, h: int, w: int) -> tuple[Tensor, Tensor]:
-    """World-frame rays of unit depth (B', V, H, W, 3) and camera origins (B', V, 3); B' = 1
-    when every image shares its camera's matrices (given once, or expanded over the batch)."""
+def _camera_rays(
+    intrinsics: Tensor, cam_to_world: Tensor, batch: int, h: int, w: int, like: Tensor
+) -> tuple[Tensor, Tensor]:
+    """World-frame rays of unit depth (B', V, H, W, 3) and camera origins (B', V, 3), on
+    ``like``'s device and dtype; B' = 1 when every image shares its camera's matrices (given
+    once, or expanded over the batch with stride 0), else ``batch``."""
 
     def shared(matrix: Tensor) -> bool:
         return matrix.dim() == 3 or matrix.shape[0] == 1 or matrix.stride(0) == 0
 
+    v = intrinsics.shape[-3]
     if shared(intrinsics) and shared(cam_to_world):
-        intrinsics, cam_to_world = intrinsics.reshape(-1, *intrinsics.shape[-3:])[:1], cam_to_world.reshape(
-            -1, *cam_to_world.shape[-3:]
-        )[:1]
+        intrinsics = intrinsics.reshape(-1, v, 3, 3)[:1]
+        cam_to_world = cam_to_world.reshape(-1, v, 4, 4)[:1]
     else:
-        batch = max(intrinsics.shape[0] if intrinsics.dim() == 4 else 1, cam_to_world.shape[0])
-        v = intrinsics.shape[-3]
         intrinsics, cam_to_world = intrinsics.expand(batch, v, 3, 3), cam_to_world.expand(batch, v, 4, 4)
-    rows = torch.arange(h, device=intrinsics.device, dtype=intrinsics.dtype).view(1, 1, h, 1)
-    cols = torch.arange(w, device=intrinsics.device, dtype=intrinsics.dtype).view(1, 1, 1, w)
+    intrinsics, cam_to_world = intrinsics.to(like), cam_to_world.to(like)  # after [:1]: no per-image copy
+    rows = torch.arange(h, device=like.device, dtype=like.dtype).view(1, 1, h, 1)
+    cols = torch.arange(w, device=like.device, dtype=like.dtype).view(1, 1, 1, w)
     fx, fy = intrinsics[..., 0, 0, None, None], intrinsics[..., 1, 1, None, None]
     cx, cy = intrinsics[..., 0, 2, None, None], intrinsics[..., 1, 2, None, None]
     x, y = (cols - cx) / fx, (rows - cy) / fy  # (B', V, 1, W), (B', V, H, 1): camera-frame ray at z = 1

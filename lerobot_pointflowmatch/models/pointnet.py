@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from lerobot_pointflowmatch.models.layer_calls import layer_norm, linear
+
 NORMS = ("batch", "layer", "none")
 
 
@@ -75,14 +77,12 @@ class PointNetEncoder(nn.Module):
         x = points.reshape(-1, n_points, channels)
         last = len(self.point_layers) - 1
         for i, (layer, norm) in enumerate(zip(self.point_layers, self.point_norms, strict=True)):
-            # Functions on the layers' parameters where a module call would add overhead
-            # comparable to a small batch's arithmetic (one cloud at inference).
-            x = F.linear(x, layer.weight, layer.bias)
+            x = linear(layer, x)  # the function where the module call's overhead would show
             if self.norm_kind == "batch":
                 # BatchNorm1d normalizes over every point of every cloud in the batch.
                 x = norm(x.flatten(0, 1)).view_as(x)
             elif self.norm_kind == "layer":
-                x = F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+                x = layer_norm(norm, x)
             if i < last:
                 x = torch.relu(x)
         # max, not amax: on a CPU amax's backward (which splits the gradient among tied points)
@@ -90,5 +90,5 @@ class PointNetEncoder(nn.Module):
         # tied points (duplicates, as in a padded cloud) give the weights the same gradient.
         x = x.max(dim=1).values
         for layer in self.head[1::2]:  # (Mish, Linear) pairs
-            x = F.linear(F.mish(x), layer.weight, layer.bias)
+            x = linear(layer, F.mish(x))
         return x.reshape(*lead, self.out_dim)

@@ -14,6 +14,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from lerobot_pointflowmatch.models.layer_calls import group_norm, linear, plain
+
 
 class SinusoidalTimeEmbedding(nn.Module):
     """Transformer-style sinusoidal embedding of a scalar time.
@@ -40,21 +42,32 @@ class SinusoidalTimeEmbedding(nn.Module):
 # this many elements, runs as one matrix product (see conv).
 DENSE_MAX_LENGTH = 8
 DENSE_MAX_ELEMENTS = 1 << 20
+CACHE_ATTRIBUTE = "_dense_by_length"
 
 
-def conv(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor) -> Tensor:
-    """``layer(x)`` for x (B, C_in, L) -> (B, C_out, L_out).
+def conv(layer: nn.Module, x: Tensor) -> Tensor:
+    """``layer(x)`` for a 1D convolution (``nn.Conv1d`` or ``nn.ConvTranspose1d``), x (B, C_in, L)
+    -> (B, C_out, L_out).
 
-    Without autograd (inference) and for short sequences it is one matrix product of the
-    flattened input with the layer's dense (C_in * L, C_out * L_out) matrix, which is derived
-    from the weights once per weight version and length, then kept on the layer. A policy call
-    runs about 35 convolutions on (1, C, <= 4) inputs, where conv1d's own overhead is several
-    times its arithmetic. Otherwise (training, long sequences) it is torch's convolution.
+    At inference (no autograd, no autocast, not being compiled) and for short sequences it is
+    one matrix product of the flattened input with the layer's dense (C_in * L, C_out * L_out)
+    matrix: on tiny inputs a convolution's own per-call overhead is several times its
+    arithmetic. The matrix is derived from the weights and kept on the layer until they change
+    (another tensor, or an in-place update of it; writes through ``.data`` are not seen, so
+    :meth:`ConditionalUnet1d.train` and :func:`clear_dense_cache` drop it too). Otherwise
+    (training, long sequences, a layer of another type, such as an adapter's wrapper, or one
+    with hooks) it is the layer's own convolution.
     """
-    length = x.shape[-1]
-    if torch.is_grad_enabled() or length > DENSE_MAX_LENGTH:
+    if not (plain(layer, nn.Conv1d) or plain(layer, nn.ConvTranspose1d)) or layer.padding_mode != "zeros":
+        return layer(x)
+    if (
+        torch.is_grad_enabled()
+        or x.shape[-1] > DENSE_MAX_LENGTH
+        or torch.is_autocast_enabled(x.device.type)
+        or torch.compiler.is_compiling()
+    ):
         return _convolve(layer, x)
-    dense = _dense_matrix(layer, x.shape[1], length, x)
+    dense = _dense_matrix(layer, x.shape[1], x.shape[-1], x)
     if dense is None:
         return _convolve(layer, x)
     matrix, bias = dense
@@ -62,44 +75,63 @@ def conv(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor) -> Tensor:
     return out.view(x.shape[0], layer.out_channels, -1)
 
 
-def _convolve(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor) -> Tensor:
+def clear_dense_cache(module: nn.Module) -> None:
+    """Drop the dense matrices :func:`conv` keeps on ``module``'s convolutions."""
+    for layer in module.modules():
+        layer.__dict__.pop(CACHE_ATTRIBUTE, None)
+
+
+def _convolve(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor, with_bias: bool = True) -> Tensor:
     """The layer's convolution called as a function (a module call costs as much on tiny inputs)."""
+    bias = layer.bias if with_bias else None
     if isinstance(layer, nn.ConvTranspose1d):
         return F.conv_transpose1d(
-            x, layer.weight, layer.bias, layer.stride, layer.padding, layer.output_padding, layer.groups, layer.dilation
+            x,
+            layer.weight,
+            bias,
+            layer.stride,
+            layer.padding,
+            layer.output_padding,
+            layer.groups,
+            layer.dilation,
         )
-    return F.conv1d(x, layer.weight, layer.bias, layer.stride, layer.padding, layer.dilation, layer.groups)
+    return F.conv1d(x, layer.weight, bias, layer.stride, layer.padding, layer.dilation, layer.groups)
 
 
 def _dense_matrix(
     layer: nn.Conv1d | nn.ConvTranspose1d, channels: int, length: int, like: Tensor
 ) -> tuple[Tensor, Tensor] | None:
     """(C_in * L, C_out * L_out) matrix and (C_out * L_out,) bias of ``layer`` on length-L
-    inputs, from the layer's cache or built now; None when the matrix would be too large."""
+    inputs like ``like``, from the layer's cache or built now; None when it would be too large."""
     weight, bias = layer.weight, layer.bias
-    key = (weight.data_ptr(), weight._version, None if bias is None else (bias.data_ptr(), bias._version),
-           like.dtype, like.device)  # fmt: skip
-    cache = layer.__dict__.setdefault("_dense_by_length", {})
+    key = (
+        weight.data_ptr(),
+        weight._version,
+        None if bias is None else (bias.data_ptr(), bias._version),
+        like.dtype,
+        like.device,
+    )
+    cache = layer.__dict__.setdefault(CACHE_ATTRIBUTE, {})
     hit = cache.get(length)
     if hit is not None and hit[0] == key:
         return hit[1]
-    out_length = _convolve(layer, like.new_zeros(1, channels, length)).shape[-1]
-    if channels * length * layer.out_channels * out_length > DENSE_MAX_ELEMENTS:
-        cache[length] = (key, None)
-        return None
     with torch.inference_mode(False), torch.no_grad():
-        # The layer applied to every unit input gives the matrix's rows exactly: each output is one
-        # weight times 1 plus zeros.
+        # The convolution of every unit input, without bias, is the matrix's rows: each output
+        # is one weight times 1 plus zeros, so the matrix holds the weights exactly.
         eye = torch.eye(channels * length, dtype=like.dtype, device=like.device).view(-1, channels, length)
-        no_bias = _convolve(layer, eye) - (0 if bias is None else bias.detach()[:, None])
-        matrix = no_bias.reshape(channels * length, -1).contiguous()
-        flat_bias = (
-            torch.zeros(matrix.shape[1], dtype=like.dtype, device=like.device)
-            if bias is None
-            else bias.detach().to(like).repeat_interleave(out_length)
-        )
-    cache[length] = (key, (matrix, flat_bias))
-    return matrix, flat_bias
+        rows = _convolve(layer, eye, with_bias=False)  # (C_in * L, C_out, L_out)
+        if rows[0].numel() * len(rows) > DENSE_MAX_ELEMENTS:
+            dense = None
+        else:
+            out_length = rows.shape[-1]
+            flat_bias = (
+                torch.zeros(rows[0].numel(), dtype=like.dtype, device=like.device)
+                if bias is None
+                else bias.detach().to(like.dtype).repeat_interleave(out_length)
+            )
+            dense = (rows.reshape(len(rows), -1).contiguous(), flat_bias)
+    cache[length] = (key, dense)
+    return dense
 
 
 class Conv1dBlock(nn.Sequential):
@@ -114,12 +146,8 @@ class Conv1dBlock(nn.Sequential):
 
     def forward(self, x: Tensor) -> Tensor:
         """(B, in_ch, H) -> (B, out_ch, H)."""
-        # The layers' functions on their parameters: a policy call runs this block ~25 times on
-        # tiny (B, C, H) tensors, where each submodule call's own overhead costs about as much
-        # as the convolution.
         layer, norm, _ = self
-        out = conv(layer, x)
-        return F.mish(F.group_norm(out, norm.num_groups, norm.weight, norm.bias, norm.eps))
+        return F.mish(group_norm(norm, conv(layer, x)))
 
 
 class ConditionalResidualBlock1d(nn.Module):
@@ -132,16 +160,15 @@ class ConditionalResidualBlock1d(nn.Module):
         self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * out_ch))
         self.residual = nn.Conv1d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
 
-    def forward(self, x: Tensor, cond: Tensor, cond_activated: Tensor | None = None) -> Tensor:
+    def forward(self, x: Tensor, cond: Tensor, mish_cond: Tensor | None = None) -> Tensor:
         """x: (B, in_ch, H), cond: (B, cond_dim) -> (B, out_ch, H).
 
-        ``cond_activated``: ``mish(cond)`` when the caller has it (every block of the U-Net
-        applies the same Mish to the same condition, so it computes it once).
+        ``mish_cond``: ``mish(cond)`` when the caller has it (every block of the U-Net applies
+        the same Mish to the same condition, so the U-Net computes it once).
         """
         out = self.block1(x)
-        film = self.film[1]
-        cond_activated = F.mish(cond) if cond_activated is None else cond_activated
-        scale, bias = F.linear(cond_activated, film.weight, film.bias).unsqueeze(-1).chunk(2, dim=1)
+        mish_cond = F.mish(cond) if mish_cond is None else mish_cond
+        scale, bias = linear(self.film[1], mish_cond).unsqueeze(-1).chunk(2, dim=1)
         out = self.block2(torch.addcmul(bias, scale, out))
         residual = self.residual
         return out + (x if isinstance(residual, nn.Identity) else conv(residual, x))
@@ -227,22 +254,28 @@ class ConditionalUnet1d(nn.Module):
         Returns:
             (B, H, out_dim).
         """
-        embed, hidden, _, out = self.time_encoder
-        time_features = F.linear(F.mish(F.linear(embed(time), hidden.weight, hidden.bias)), out.weight, out.bias)
+        embed, hidden, _, last = self.time_encoder
+        time_features = linear(last, F.mish(linear(hidden, embed(time))))
         film = torch.cat([time_features, cond], dim=-1)
-        act = F.mish(film)
+        mish_film = F.mish(film)
         h = x.transpose(1, 2)  # (B, D, H)
         skips = []
         for res1, res2, downsample in self.down:
-            h = res2(res1(h, film, act), film, act)
+            h = res2(res1(h, film, mish_film), film, mish_film)
             skips.append(h)
             h = h if isinstance(downsample, nn.Identity) else conv(downsample, h)
         for res in self.mid:
-            h = res(h, film, act)
+            h = res(h, film, mish_film)
         # Up level i joins the skip of the same length: the deepest first; the full-length
         # skip of level 0 is not joined (as in Diffusion Policy).
         for (res1, res2, upsample), skip in zip(self.up, reversed(skips[1:]), strict=True):
             h = torch.cat([h, skip], dim=1)
-            h = conv(upsample, res2(res1(h, film, act), film, act))
-        block, out = self.final
-        return conv(out, block(h)).transpose(1, 2)
+            h = conv(upsample, res2(res1(h, film, mish_film), film, mish_film))
+        block, projection = self.final
+        return conv(projection, block(h)).transpose(1, 2)
+
+    def train(self, mode: bool = True) -> ConditionalUnet1d:
+        """Also drops the convolutions' dense matrices (:func:`conv`): weights written through
+        ``.data`` while the model was in another mode are not seen otherwise."""
+        clear_dense_cache(self)
+        return super().train(mode)

@@ -197,6 +197,13 @@ class PointFlowMatchConfig(PreTrainedConfig):
                 )
         if self.num_inference_steps < 1:
             problems.append(f"num_inference_steps={self.num_inference_steps} must be >= 1.")
+        prediction = getattr(self.objective, "prediction_type", "sample")
+        if self.num_inference_steps == 1 and prediction != "sample":
+            logging.warning(
+                "num_inference_steps=1 with prediction_type=%r: one step suits predicting the clean "
+                "chunk; velocity and noise predictions need several (pass --policy.num_inference_steps=10).",
+                prediction,
+            )
         if self.pointnet_norm not in NORMS:
             problems.append(f"pointnet_norm={self.pointnet_norm!r} is unknown; choose one of {NORMS}.")
         bad_widths = [w for w in self.down_dims if w % self.n_groups]

@@ -130,7 +130,7 @@ class _CloudStep(ObservationProcessorStep):
                 pc.check_not_empty(valid, self.checks_empty, offset=start)
             outs.append(join_missing(points, valid, (len(points),)))
         rows = max(o.shape[1] for o in outs)
-        if len(outs) > 1 and any(o.shape[1] != rows for o in outs):  # voxel counts differ per chunk
+        if len(outs) > 1 and any(o.shape[1] != rows for o in outs):  # kept counts differ per chunk
             outs = [
                 torch.nn.functional.pad(o, (0, 0, 0, rows - o.shape[1]), value=float("nan")) for o in outs
             ]
@@ -271,7 +271,9 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                 )
             depths.append(depth.reshape(-1, h, w))
             batch = depths[-1].shape[0]
-            intrinsics.append(self._matrix(observation, camera.intrinsics, camera.intrinsics_key, 3, batch, camera))
+            intrinsics.append(
+                self._matrix(observation, camera.intrinsics, camera.intrinsics_key, 3, batch, camera)
+            )
             extrinsics.append(
                 self._matrix(observation, camera.cam_to_world, camera.cam_to_world_key, 4, batch, camera)
             )
@@ -292,7 +294,10 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
             )
             if self.use_color:
                 batch, h, w = depths[group[0]].shape
-                colors = [self._colors(observation[self.cameras[i].color_key], self.cameras[i], batch, h, w) for i in group]
+                colors = [
+                    self._colors(observation[self.cameras[i].color_key], self.cameras[i], batch, h, w)
+                    for i in group
+                ]
                 points = torch.cat([points, torch.cat(colors, dim=1)], -1)
             clouds.append(points)
             valids.append(valid)
@@ -301,7 +306,7 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
         pc.check_not_empty(
             valid, f"depth to points (no valid depth in {[c.depth_key for c in self.cameras]})"
         )
-        # Pixels without a return are already NaN rows (depth_to_points).
+        # Pixels without a return already have NaN coordinates (depth_to_points): missing rows.
         observation[self.output_key] = points.reshape(*lead, *points.shape[-2:])
         return observation
 
@@ -361,7 +366,8 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
 class PointCloudCropStep(PassFeatures, _CloudStep):
     """Keep the points inside the axis-aligned box ``low <= xyz <= high`` (world frame).
 
-    Points outside become missing (NaN rows). A cloud left empty raises
+    Only the points inside are kept: each cloud's, in their order, then NaN rows up to the
+    largest count (so the cloud gets shorter). A cloud left empty raises
     :class:`~lerobot_pointflowmatch.geometry.pointcloud.EmptyPointCloudError`.
     """
 
@@ -464,7 +470,7 @@ class PointCloudSampleStep(ObservationProcessorStep):
     lerobot-eval's and a robot's observations do not) and uses ``train_sampling``; any other
     uses ``eval_sampling``. Modes: ``random`` (a fresh uniform subset from torch's RNG),
     ``seeded`` (a uniform subset from a generator seeded with ``seed`` at every call:
-    reproducible), ``fps`` (farthest-point sampling from the first point: deterministic,
+    the same batch gets the same subsets), ``fps`` (farthest-point sampling from the first point: deterministic,
     even coverage).
 
     Fewer real points than ``num_points``: all of them are kept and repeated cyclically

@@ -45,8 +45,9 @@ class PointCloudInputStep(PassFeatures, ObservationProcessorStep):
 
     Points with a NaN or infinite coordinate: with ``allow_missing_points`` (set when the
     pipeline has a sampling step) they are missing points (organized clouds from ROS or
-    RealSense mark pixels without a return that way) that the downstream steps drop. Without it they are an error, since they would reach the
-    network. A non-finite colour on a finite point is always an error.
+    RealSense mark pixels without a return that way) that the downstream steps drop. Without
+    it they are an error, since they would reach the network. A non-finite colour on a finite
+    point is always an error.
 
     When the cloud is not at ``pointcloud_key`` it is moved there from the first of
     ``source_keys`` present: LeRobot 0.4.4's lerobot-eval passes an environment's cloud only

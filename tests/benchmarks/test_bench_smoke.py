@@ -117,7 +117,9 @@ def test_bench_latency_quick(tmp_path: Path) -> None:
 def test_bench_scaling_quick(tmp_path: Path) -> None:
     """Every axis value a row; calls where a robot makes them (not the batch axis); the plot."""
     out, png = tmp_path / "scaling.json", tmp_path / "scaling.png"
-    stdout = run_script("bench_scaling.py", ["--quick", "--threads", "1", "--json", str(out), "--plot", str(png)], tmp_path)
+    stdout = run_script(
+        "bench_scaling.py", ["--quick", "--threads", "1", "--json", str(out), "--plot", str(png)], tmp_path
+    )
     record = json.loads(out.read_text())
     check_environment(record)
     rows = record["rows"]

@@ -77,7 +77,9 @@ def test_compact_moves_the_valid_points_first_in_their_order():
     counts = valid.sum(-1)
     assert out.shape == (3, int(counts.max()), 6) and torch.equal(kept.sum(-1), counts)
     for b in range(3):
-        assert torch.equal(out[b, : counts[b]], points[b][valid[b]]) and bool(out[b, counts[b] :].isnan().all())
+        assert torch.equal(out[b, : counts[b]], points[b][valid[b]]) and bool(
+            out[b, counts[b] :].isnan().all()
+        )
     valid[1] = True
     same, same_valid = pc.compact(points, valid)
     assert same is points and same_valid is valid
@@ -86,6 +88,12 @@ def test_compact_moves_the_valid_points_first_in_their_order():
 def test_depth_to_points_rejects_mismatched_cameras():
     with pytest.raises(ValueError, match="2 depth images but 3 intrinsics"):
         pc.depth_to_points(torch.ones(1, 2, 4, 4), torch.eye(3).expand(3, 3, 3), torch.eye(4).expand(2, 4, 4))
+    with pytest.raises(ValueError, match="intrinsics has 3 batch entries for 2 depth images"):
+        pc.depth_to_points(torch.ones(2, 1, 4, 4), torch.eye(3).expand(3, 1, 3, 3), torch.eye(4)[None])
+    # Per-image intrinsics with fixed extrinsics, more cameras than images.
+    per_image = torch.eye(3).expand(2, 3, 3, 3).clone()
+    points, _ = pc.depth_to_points(torch.ones(2, 3, 4, 4), per_image, torch.eye(4).expand(3, 4, 4))
+    assert points.shape == (2, 48, 3)
     with pytest.raises(ValueError, match=r"\(B, V, H, W\)"):
         pc.depth_to_points(torch.ones(4, 4), torch.eye(3)[None], torch.eye(4)[None])
 

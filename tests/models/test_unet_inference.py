@@ -76,3 +76,35 @@ def test_the_unet_gives_the_same_output_with_and_without_autograd(horizon):
     reference = net(x, t, cond).detach()
     with torch.inference_mode():
         torch.testing.assert_close(net(x, t, cond), reference, atol=1e-5, rtol=1e-4)
+
+
+def test_writes_through_data_are_seen_after_a_mode_change_of_the_unet():
+    """``.data`` writes (some EMA helpers copy weights so) bump no version: switching the U-Net's
+    mode, as every evaluation does, drops the matrices."""
+    torch.manual_seed(0)
+    net = ConditionalUnet1d(action_dim=3, cond_dim=4, down_dims=(8, 16), time_embed_dim=8).eval()
+    x, t, cond = torch.randn(1, 4, 3), torch.rand(1), torch.randn(1, 4)
+    with torch.no_grad():
+        net(x, t, cond)
+        for p in net.parameters():
+            p.data.copy_(torch.randn_like(p))
+        net.train().eval()
+        expected = net(x, t, cond)
+    torch.testing.assert_close(expected, net(x, t, cond).detach(), atol=1e-5, rtol=1e-4)
+
+
+def test_wrapped_or_hooked_layers_and_autocast_run_the_layer_itself():
+    class Wrapped(nn.Conv1d):  # an adapter's layer: its forward adds to the convolution
+        def forward(self, x):
+            return super().forward(x) + 1.0
+
+    layer, x = Wrapped(6, 4, 5, padding=2), torch.randn(1, 6, 4)
+    with torch.no_grad():
+        assert torch.equal(conv(layer, x), layer(x))
+        hooked = LAYERS["kernel 5"]()
+        hooked.register_forward_hook(lambda module, args, out: out * 2)
+        assert torch.equal(conv(hooked, x), hooked(x))
+        plain = LAYERS["kernel 5"]()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            conv(plain, x)
+    assert "_dense_by_length" not in layer.__dict__ and "_dense_by_length" not in plain.__dict__
