@@ -6,7 +6,8 @@ the same checkpoint under lerobot-eval on the same scenes.
    calibration file and each episode's outcome;
 2. ``lerobot-train --policy.cloud.calibration=<that file>``: the cloud made in the policy's
    pre-processor from the four depth images (crop to the task's workspace above the table,
-   ``num_points`` points), at the main job's budget;
+   ``num_points`` points), at the main job's budget and with its weight average (lerobot-train's
+   EMA on LeRobot 0.7);
 3. ``lerobot-rollout --strategy.type=episodic``: the checkpoint drives the robot for
    ``--episodes`` episodes, success read from the robot's outcome file;
 4. ``lerobot-eval --env.type=panda_pointcloud --env.depth_images=true`` on the same checkpoint and
@@ -33,7 +34,7 @@ from pathlib import Path
 
 from bench_chance import wilson_interval  # this folder is on sys.path when a script of it runs
 
-from lerobot_pointflowmatch import cli, compat
+from lerobot_pointflowmatch import PointFlowMatchConfig, cli, compat
 from lerobot_pointflowmatch.envs.cloud_settings import TABLE_CLEARANCE
 from lerobot_pointflowmatch.envs.depth_noise import LEVELS
 from lerobot_pointflowmatch.envs.panda.tasks import check_task, make_task
@@ -129,6 +130,7 @@ def main(argv: list[str] | None = None) -> None:
          f"--policy.cloud.num_points={args.points}", "--policy.device=cpu", "--policy.push_to_hub=false",
          f"--steps={args.steps}", f"--batch_size={args.batch_size}", f"--save_freq={args.steps}",
          f"--log_freq={max(1, args.steps // 20)}", "--num_workers=2", f"--seed={args.seed}",
+         *compat.ema_train_flags(True, PointFlowMatchConfig.ema_half_life_steps),  # as the main job
          *compat.train_cli_flags(), f"--output_dir={run / 'train'}"],
         cli.train_progress,
     )  # fmt: skip
