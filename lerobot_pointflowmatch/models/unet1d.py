@@ -116,16 +116,17 @@ def _dense_matrix(
     if hit is not None and hit[0] == key:
         return hit[1]
     with torch.inference_mode(False), torch.no_grad():
-        # The convolution of every unit input, without bias, is the matrix's rows: each output
-        # is one weight times 1 plus zeros, so the matrix holds the weights exactly.
-        eye = torch.eye(channels * length, dtype=like.dtype, device=like.device).view(-1, channels, length)
-        rows = _convolve(layer, eye, with_bias=False)  # (C_in * L, C_out, L_out)
-        if rows[0].numel() * len(rows) > DENSE_MAX_ELEMENTS:
-            dense = None
+        out_length = _convolve(layer, like.new_zeros(1, channels, length), with_bias=False).shape[-1]
+        if channels * length * layer.out_channels * out_length > DENSE_MAX_ELEMENTS:
+            dense = None  # checked before the probe below, which is as large as the matrix
         else:
-            out_length = rows.shape[-1]
+            # The convolution of every unit input, without bias, is the matrix's rows: each
+            # output is one weight times 1 plus zeros, so the matrix holds the weights exactly.
+            eye = torch.eye(channels * length, dtype=like.dtype, device=like.device)
+            eye = eye.view(-1, channels, length)
+            rows = _convolve(layer, eye, with_bias=False)  # (C_in * L, C_out, L_out)
             flat_bias = (
-                torch.zeros(rows[0].numel(), dtype=like.dtype, device=like.device)
+                torch.zeros(layer.out_channels * out_length, dtype=like.dtype, device=like.device)
                 if bias is None
                 else bias.detach().to(like.dtype).repeat_interleave(out_length)
             )

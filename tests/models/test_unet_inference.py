@@ -61,6 +61,8 @@ def test_the_matrix_follows_every_change_of_the_weights():
 
 def test_a_matrix_over_the_budget_falls_back_to_the_convolution(monkeypatch):
     monkeypatch.setattr(unet1d, "DENSE_MAX_ELEMENTS", 10)
+    # Nothing the matrix's size is built (the paper preset's widths would make a probe of GBs).
+    monkeypatch.setattr(unet1d.torch, "eye", lambda *a, **k: pytest.fail("built a probe over the budget"))
     layer, x = LAYERS["kernel 5"](), torch.randn(1, 6, 4)
     with torch.no_grad():
         assert torch.equal(conv(layer, x), layer(x))
