@@ -470,8 +470,8 @@ class PointCloudSampleStep(ObservationProcessorStep):
     lerobot-eval's and a robot's observations do not) and uses ``train_sampling``; any other
     uses ``eval_sampling``. Modes: ``random`` (a fresh uniform subset from torch's RNG),
     ``seeded`` (a uniform subset from a generator seeded with ``seed`` at every call:
-    the same batch gets the same subsets), ``fps`` (farthest-point sampling from the first point: deterministic,
-    even coverage).
+    the same batch gets the same subsets), ``fps`` (farthest-point sampling from the first
+    point: deterministic, even coverage).
 
     Fewer real points than ``num_points``: all of them are kept and repeated cyclically
     (resampling with repetition, never zero padding). An empty cloud raises, naming the
