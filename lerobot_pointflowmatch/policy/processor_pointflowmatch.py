@@ -7,6 +7,7 @@ overrides ``normalizer_processor`` and ``unnormalizer_processor``.
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
@@ -92,6 +93,44 @@ def leave_unnormalized(
     return out
 
 
+def cloud_stats_from_crop(
+    config: PointFlowMatchConfig, stats: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """Give the cloud statistics when the dataset has none: its crop box.
+
+    A cloud the pre-processor makes from depth images is in no dataset, so LeRobot computes no
+    statistics for it, and its normalizer would pass it on in metres, unlike a recorded cloud,
+    which is min-max normalized with the statistics of the demos. Every point of a cropped cloud
+    lies in the crop box, so the box's corners are its min and max (colours: 0 and 1); mean and
+    std are those of a uniform fill of the box. Without a crop box the cloud stays in its own
+    units, with a warning.
+
+    Args:
+        config: the policy config; ``config.cloud`` holds the crop box.
+        stats: the dataset's statistics as numpy arrays.
+    Returns:
+        ``stats``, with an entry for ``config.pointcloud_key`` added when it had none.
+    """
+    key = config.pointcloud_key
+    if key in stats:
+        return stats
+    cloud = config.cloud
+    if cloud.crop_low is None:
+        logging.warning(
+            "The dataset has no statistics of the point cloud '%s' (the pre-processor makes it) and "
+            "cloud.crop_low/high are not set: the cloud enters the model unnormalized, in its own "
+            "units. Set the crop box to the workspace to normalize it.",
+            key,
+        )
+        return stats
+    low = np.asarray(cloud.crop_low, dtype=np.float64)
+    high = np.asarray(cloud.crop_high, dtype=np.float64)
+    if config.use_color:
+        low, high = np.concatenate([low, np.zeros(3)]), np.concatenate([high, np.ones(3)])
+    entry = {"min": low, "max": high, "mean": (low + high) / 2, "std": (high - low) / np.sqrt(12.0)}
+    return {**stats, key: entry}
+
+
 def make_pointflowmatch_pre_post_processors(
     config: PointFlowMatchConfig,
     dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
@@ -106,8 +145,9 @@ def make_pointflowmatch_pre_post_processors(
     dimension -> move to the device -> the point-cloud steps of ``config.cloud`` (depth to
     points, bring the cloud to (B, N, C) at the policy's key and reject bad clouds, crop, voxel,
     outliers, sampling; on the policy's device) -> normalize state, cloud and action (min-max
-    with the dataset's statistics, small ranges widened). These are the checks of the inputs:
-    the policy does not scan them again.
+    with the dataset's statistics, small ranges widened; a cloud made from depth images, which
+    has no statistics, with its crop box: :func:`cloud_stats_from_crop`). These are the checks
+    of the inputs: the policy does not scan them again.
 
     Post-processing: refuse an action not of the layout's width -> unnormalize it -> make it
     valid for its layout (orthonormalize each rot6d block, clip each gripper block to its range,
@@ -122,6 +162,7 @@ def make_pointflowmatch_pre_post_processors(
         dataset_stats = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()}
     grippers = gripper_ranges(config, dataset_stats)
     if dataset_stats is not None:
+        dataset_stats = cloud_stats_from_crop(config, dataset_stats)
         dataset_stats = widen_small_ranges(dataset_stats, list(features), config.min_normalization_range)
         raw = config.objective.raw_action_dims(layout)  # e.g. cfm_so3: real rotations
         dataset_stats = leave_unnormalized(dataset_stats, ACTION, raw)

@@ -466,10 +466,9 @@ def depth_policy_config(**overrides):
 
 
 def stats_for(config):
-    low = [-0.45, -0.45, -0.05, 0, 0, 0]
+    """A depth dataset's statistics: none of the cloud, which is in no dataset."""
     return {
         "observation.state": {"min": np.full(10, -1.0), "max": np.full(10, 1.0)},
-        KEY: {"min": np.array(low), "max": np.array([0.45, 0.45, 0.4, 1, 1, 1])},
         "action": {"min": np.full(10, -1.0), "max": np.full(10, 1.0)},
     }
 
@@ -490,10 +489,28 @@ def test_a_depth_dataset_trains_the_policy_through_the_preprocessor():
     }
     processed = pre(batch)
     assert processed[KEY].shape == (4, config.n_obs_steps, 96, 6)
-    assert float(processed[KEY].abs().max()) <= 1.0 + 1e-5  # min-max normalized with the crop box range
+    # Min-max normalized with the crop box (the dataset has no statistics of the cloud), as a
+    # recorded cloud is with its own: spread over [-1, 1] on every coordinate, not left in metres.
+    cloud = processed[KEY].reshape(-1, 6)
+    assert float(cloud.abs().max()) <= 1.0 + 1e-5
+    assert bool((cloud[:, :3].amax(0) - cloud[:, :3].amin(0) > 0.5).all())
     loss, _ = policy.forward(processed)
     loss.backward()
     assert bool(torch.isfinite(loss))
+
+
+def test_the_cloud_is_normalized_with_the_crop_box_only_without_dataset_statistics(caplog):
+    from lerobot_pointflowmatch.policy.processor_pointflowmatch import cloud_stats_from_crop
+
+    config = depth_policy_config()
+    entry = cloud_stats_from_crop(config, stats_for(config))[KEY]
+    np.testing.assert_allclose(entry["min"], [-0.45, -0.45, -0.05, 0, 0, 0])
+    np.testing.assert_allclose(entry["max"], [0.45, 0.45, 0.4, 1, 1, 1])
+    recorded = {"min": np.zeros(6), "max": np.ones(6)}  # a recorded cloud's statistics win
+    assert cloud_stats_from_crop(config, stats_for(config) | {KEY: recorded})[KEY] is recorded
+    config.cloud.crop_low = config.cloud.crop_high = None
+    assert KEY not in cloud_stats_from_crop(config, stats_for(config))
+    assert "enters the model unnormalized" in caplog.text
 
 
 def test_saved_pipeline_gives_identical_clouds_in_a_fresh_process(tmp_path: Path):
