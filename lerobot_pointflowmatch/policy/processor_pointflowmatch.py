@@ -8,6 +8,7 @@ overrides ``normalizer_processor`` and ``unnormalizer_processor``.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -131,6 +132,27 @@ def cloud_stats_from_crop(
     return {**stats, key: entry}
 
 
+def normalization_stats(
+    config: PointFlowMatchConfig, stats: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """The statistics the (un)normalizer gets from a dataset's: the cloud's from its crop box
+    when the dataset has none (:func:`cloud_stats_from_crop`), small ranges widened
+    (:func:`widen_small_ranges`), the objective's raw action dimensions left unnormalized
+    (:func:`leave_unnormalized`).
+
+    Args:
+        config: the policy config. stats: ``{key: {"min": ..., ...}}``, tensors or arrays.
+    Returns:
+        A new mapping of numpy arrays.
+    """
+    stats = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in stats.items()}
+    features = {**model_input_features(config), **config.output_features}
+    stats = cloud_stats_from_crop(config, stats)
+    stats = widen_small_ranges(stats, list(features), config.min_normalization_range)
+    raw = config.objective.raw_action_dims(action_layout(config))  # e.g. cfm_so3: real rotations
+    return leave_unnormalized(stats, ACTION, raw)
+
+
 def make_pointflowmatch_pre_post_processors(
     config: PointFlowMatchConfig,
     dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
@@ -162,10 +184,7 @@ def make_pointflowmatch_pre_post_processors(
         dataset_stats = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in dataset_stats.items()}
     grippers = gripper_ranges(config, dataset_stats)
     if dataset_stats is not None:
-        dataset_stats = cloud_stats_from_crop(config, dataset_stats)
-        dataset_stats = widen_small_ranges(dataset_stats, list(features), config.min_normalization_range)
-        raw = config.objective.raw_action_dims(layout)  # e.g. cfm_so3: real rotations
-        dataset_stats = leave_unnormalized(dataset_stats, ACTION, raw)
+        dataset_stats = normalization_stats(config, dataset_stats)
     input_steps = [
         RenameObservationsProcessorStep(rename_map={}),
         StateInputStep(key=OBS_STATE, state_dim=config.input_features[OBS_STATE].shape[0]),
@@ -196,6 +215,58 @@ def make_pointflowmatch_pre_post_processors(
             to_transition=policy_action_to_transition,
             to_output=transition_to_policy_action,
         ),
+    )
+
+
+def make_pointflowmatch_pre_post_processors_from_pretrained(
+    config: PointFlowMatchConfig,
+    pretrained_path: str | Path,
+    *,
+    revision: str | None = None,
+    dataset_stats: dict[str, dict[str, Any]] | None = None,
+    dataset_meta: Any | None = None,
+    preprocessor_overrides: dict[str, Any] | None = None,
+    postprocessor_overrides: dict[str, Any] | None = None,
+    preprocessor_config_filename: str = f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json",
+    postprocessor_config_filename: str = f"{POLICY_POSTPROCESSOR_DEFAULT_NAME}.json",
+) -> tuple[
+    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
+    PolicyProcessorPipeline[PolicyAction, PolicyAction],
+]:
+    """Load a checkpoint's pipelines (LeRobot 0.7 calls this for a saved policy).
+
+    Fine-tuning (``lerobot-train --policy.path=...``) hands the new dataset's raw statistics to
+    the (un)normalizer as an override; they get the adaptations a new pipeline gives them
+    (:func:`normalization_stats`), and the gripper clip its new range, so that a fine-tuned
+    policy normalizes as one trained from scratch (a cloud made from depth would otherwise enter
+    the model in metres), and the normalizer the features the model sees (the cloud, not the
+    depth images LeRobot names). Without statistics in the overrides (evaluation, a resumed
+    training) the saved pipelines load as they are.
+    """
+    from lerobot.processor.factory import load_pretrained_policy_processors
+
+    pre = {k: dict(v) for k, v in (preprocessor_overrides or {}).items()}
+    post = {k: dict(v) for k, v in (postprocessor_overrides or {}).items()}
+    new_stats = post.get("unnormalizer_processor", {}).get("stats")
+    if new_stats is not None and "pointflowmatch_action_layout" not in post:
+        raw = {k: {s: _to_numpy(v) for s, v in d.items()} for k, d in new_stats.items()}
+        post["pointflowmatch_action_layout"] = {"gripper_ranges": gripper_ranges(config, raw)}
+    for overrides, name in ((pre, "normalizer_processor"), (post, "unnormalizer_processor")):
+        if overrides.get(name, {}).get("stats") is not None:
+            overrides[name]["stats"] = normalization_stats(config, overrides[name]["stats"])
+    if "features" in pre.get("normalizer_processor", {}):
+        # LeRobot passes the policy's input features: depth images, not the cloud made of them.
+        pre["normalizer_processor"]["features"] = {
+            **model_input_features(config),
+            **config.output_features,
+        }
+    return load_pretrained_policy_processors(
+        pretrained_path,
+        revision=revision,
+        preprocessor_overrides=pre,
+        postprocessor_overrides=post,
+        preprocessor_config_filename=preprocessor_config_filename,
+        postprocessor_config_filename=postprocessor_config_filename,
     )
 
 

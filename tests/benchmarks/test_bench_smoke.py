@@ -1,4 +1,5 @@
-"""Smoke tests of benchmarks/bench_latency.py, bench_scaling.py and bench_gpu.py: each runs its
+"""Smoke tests of benchmarks/bench_latency.py, bench_scaling.py, bench_gpu.py and bench_training.py:
+each runs its
 ``--quick`` mode in a subprocess (this interpreter, offline, from a temporary directory) and
 the printed table and the ``--json`` record are checked: the expected rows, positive finite
 times, and no part of a call's time above its total.
@@ -169,6 +170,26 @@ def test_bench_gpu_quick_on_cpu(tmp_path: Path) -> None:
             ["open3d_ms_frame", "open3d_ms_batch"] if has_open3d else []
         )
         assert all(math.isfinite(row[k]) and row[k] > 0 for k in timed), row
+
+
+@pytest.mark.slow  # two short lerobot-train runs
+def test_bench_training_quick(tmp_path: Path) -> None:
+    """Each row a real lerobot-train run whose timed parts make up its step."""
+    out = tmp_path / "training.json"
+    names = ["pfm_cpu", "diffusion_image"]
+    stdout = run_script(
+        "bench_training.py", ["--quick", "--rows", *names, "--json", str(out)], tmp_path, timeout=600
+    )
+    assert list(table_rows(stdout, "row")) == names
+    record = json.loads(out.read_text())
+    check_environment(record)
+    for name in names:
+        row = record["rows"][name]
+        assert row["batch"] == 32 and row["steps"] == 4, row
+        assert all(math.isfinite(v) and v >= 0 for v in row["median_ms"].values()), row
+        assert row["median_ms"]["forward"] > 0 and row["median_ms"]["backward"] > 0, row
+        assert math.isclose(sum(row["share"].values()), 1.0, rel_tol=1e-9), row
+        assert math.isclose(row["samples_per_s"] * row["step_ms"] / 1e3, row["batch"], rel_tol=1e-9)
 
 
 # ----------------------------------------------------------------------------- the checkers fail

@@ -513,6 +513,40 @@ def test_the_cloud_is_normalized_with_the_crop_box_only_without_dataset_statisti
     assert "enters the model unnormalized" in caplog.text
 
 
+@pytest.mark.skipif(
+    compat.LINE != "0.7", reason="LeRobot 0.7 loads saved pipelines through the policy's hook"
+)
+def test_fine_tuning_statistics_get_the_same_adaptations_as_a_new_pipeline(tmp_path: Path):
+    """lerobot-train --policy.path=... hands the new dataset's raw statistics to the saved
+    normalizers; the cloud made from depth must still be normalized with the crop box."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_pointflowmatch import make_pointflowmatch_pre_post_processors
+
+    config = depth_policy_config()
+    pre, post = make_pointflowmatch_pre_post_processors(config, stats_for(config))
+    pre.save_pretrained(tmp_path)
+    post.save_pretrained(tmp_path)
+    new_stats = stats_for(config)
+    new_stats["action"] = {"min": np.full(10, -2.0), "max": np.full(10, 2.0)}
+    features = {**config.input_features, **config.output_features}
+    norm = {"features": features, "norm_map": config.normalization_mapping, "stats": new_stats}
+    pre, post = make_pre_post_processors(
+        config,
+        pretrained_path=str(tmp_path),
+        dataset_stats=new_stats,
+        preprocessor_overrides={"normalizer_processor": dict(norm)},
+        postprocessor_overrides={"unnormalizer_processor": dict(norm, features=config.output_features)},
+    )
+    obs = scene_observation((1,)) | {"observation.state": torch.zeros(1, 10)}
+    cloud = pre(obs)[KEY].reshape(-1, 6)
+    assert float(cloud.abs().max()) <= 1.0 + 1e-5
+    assert bool((cloud[:, :3].amax(0) - cloud[:, :3].amin(0) > 0.5).all())  # not left in metres
+    # The new action range reaches the unnormalizer and the gripper clip.
+    action = post(torch.ones(1, 10))
+    assert float(action[0, 0]) == pytest.approx(2.0) and float(action[0, -1]) == pytest.approx(2.0)
+
+
 def test_saved_pipeline_gives_identical_clouds_in_a_fresh_process(tmp_path: Path):
     from lerobot_pointflowmatch import PointFlowMatchPolicy, make_pointflowmatch_pre_post_processors
 
