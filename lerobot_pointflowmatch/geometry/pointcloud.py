@@ -83,6 +83,13 @@ def depth_to_points(
     return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
 
 
+def same_for_every_image(matrix: Tensor) -> bool:
+    """Whether camera matrices (V, n, n) or (B, V, n, n) are one set for the whole batch: given
+    once, with a batch of one, or expanded over the batch with stride 0 (a fixed camera). Such
+    cameras' rays are computed once, not per image."""
+    return matrix.dim() == 3 or matrix.shape[0] == 1 or matrix.stride(0) == 0
+
+
 def _camera_rays(
     intrinsics: Tensor, cam_to_world: Tensor, batch: int, h: int, w: int, like: Tensor
 ) -> tuple[Tensor, Tensor]:
@@ -90,11 +97,8 @@ def _camera_rays(
     ``like``'s device and dtype; B' = 1 when every image shares its camera's matrices (given
     once, or expanded over the batch with stride 0), else ``batch``."""
 
-    def shared(matrix: Tensor) -> bool:
-        return matrix.dim() == 3 or matrix.shape[0] == 1 or matrix.stride(0) == 0
-
     v = intrinsics.shape[-3]
-    if shared(intrinsics) and shared(cam_to_world):
+    if same_for_every_image(intrinsics) and same_for_every_image(cam_to_world):
         intrinsics = intrinsics.reshape(-1, v, 3, 3)[:1]
         cam_to_world = cam_to_world.reshape(-1, v, 4, 4)[:1]
     else:

@@ -98,6 +98,18 @@ def _convolve(layer: nn.Conv1d | nn.ConvTranspose1d, x: Tensor, with_bias: bool 
     return F.conv1d(x, layer.weight, bias, layer.stride, layer.padding, layer.dilation, layer.groups)
 
 
+def _output_length(layer: nn.Conv1d | nn.ConvTranspose1d, length: int) -> int:
+    """The output length of ``layer`` on length-``length`` inputs (torch's formulas)."""
+    if isinstance(layer.padding, str):  # "same" / "valid"
+        weight = layer.weight
+        probe = torch.zeros(1, layer.in_channels, length, dtype=weight.dtype, device=weight.device)
+        return _convolve(layer, probe, with_bias=False).shape[-1]
+    (k,), (s,), (p,), (d,) = layer.kernel_size, layer.stride, layer.padding, layer.dilation
+    if isinstance(layer, nn.ConvTranspose1d):
+        return (length - 1) * s - 2 * p + d * (k - 1) + layer.output_padding[0] + 1
+    return (length + 2 * p - d * (k - 1) - 1) // s + 1
+
+
 def _dense_matrix(
     layer: nn.Conv1d | nn.ConvTranspose1d, channels: int, length: int, like: Tensor
 ) -> tuple[Tensor, Tensor] | None:
@@ -116,7 +128,7 @@ def _dense_matrix(
     if hit is not None and hit[0] == key:
         return hit[1]
     with torch.inference_mode(False), torch.no_grad():
-        out_length = _convolve(layer, like.new_zeros(1, channels, length), with_bias=False).shape[-1]
+        out_length = _output_length(layer, length)
         if channels * length * layer.out_channels * out_length > DENSE_MAX_ELEMENTS:
             dense = None  # checked before the probe below, which is as large as the matrix
         else:

@@ -145,7 +145,7 @@ class _CloudStep(ObservationProcessorStep):
 def _stack_matrices(matrices: list[Tensor]) -> Tensor:
     """(batch, V, n, n) from V (batch, 1, n, n) camera matrices; a camera's matrix fixed for the
     whole batch stays a stride-0 expansion, so the cameras' rays are computed once, not per image."""
-    if all(m.stride(0) == 0 for m in matrices):
+    if all(pc.same_for_every_image(m) for m in matrices):
         return torch.cat([m[:1] for m in matrices], dim=1).expand(matrices[0].shape[0], -1, -1, -1)
     return torch.cat(matrices, dim=1)
 
@@ -277,13 +277,13 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
             extrinsics.append(
                 self._matrix(observation, camera.cam_to_world, camera.cam_to_world_key, 4, batch, camera)
             )
-        if len({d.shape for d in depths}) == 1:
-            # Cameras of one size back-project together: no per-camera clouds to concatenate.
-            groups = [list(range(len(depths)))]
-        else:
-            groups = [[i] for i in range(len(depths))]
-        clouds, valids = [], []
-        for group in groups:
+        # Cameras of one image size back-project together, one group per size; the merged cloud
+        # lists the cameras in their configured order whatever the grouping.
+        by_shape: dict[tuple[int, ...], list[int]] = {}
+        for i, depth in enumerate(depths):
+            by_shape.setdefault(tuple(depth.shape), []).append(i)
+        per_camera: dict[int, tuple[Tensor, Tensor]] = {}
+        for group in by_shape.values():
             depth = torch.stack([depths[i] for i in group], dim=1).to(torch.float32) * self.depth_scale
             points, valid = pc.depth_to_points(
                 depth,
@@ -299,10 +299,16 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                     for i in group
                 ]
                 points = torch.cat([points, torch.cat(colors, dim=1)], -1)
-            clouds.append(points)
-            valids.append(valid)
-        points = clouds[0] if len(clouds) == 1 else torch.cat(clouds, dim=1)
-        valid = valids[0] if len(valids) == 1 else torch.cat(valids, dim=1)
+            if len(group) == len(depths):  # one group: already in camera order
+                per_camera = {0: (points, valid)}
+                break
+            for camera, part_points, part_valid in zip(
+                group, points.chunk(len(group), dim=1), valid.chunk(len(group), dim=1), strict=True
+            ):
+                per_camera[camera] = (part_points, part_valid)
+        parts = [per_camera[i] for i in sorted(per_camera)]
+        points = parts[0][0] if len(parts) == 1 else torch.cat([p for p, _ in parts], dim=1)
+        valid = parts[0][1] if len(parts) == 1 else torch.cat([v for _, v in parts], dim=1)
         pc.check_not_empty(
             valid, f"depth to points (no valid depth in {[c.depth_key for c in self.cameras]})"
         )

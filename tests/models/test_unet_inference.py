@@ -14,6 +14,9 @@ LAYERS = {
     "stride 2": lambda: nn.Conv1d(6, 4, 3, stride=2, padding=1),
     "transposed": lambda: nn.ConvTranspose1d(6, 4, 4, stride=2, padding=1),
     "no bias": lambda: nn.Conv1d(6, 4, 5, padding=2, bias=False),
+    "dilated": lambda: nn.Conv1d(6, 4, 3, padding=2, dilation=2),
+    "transposed, output padding": lambda: nn.ConvTranspose1d(6, 4, 3, stride=2, padding=1, output_padding=1),
+    "same": lambda: nn.Conv1d(6, 4, 3, padding="same"),
 }
 
 

@@ -222,6 +222,21 @@ def test_batch_and_time_dims_are_kept():
     torch.testing.assert_close(cloud[1, 2], single[0], equal_nan=True)
 
 
+def test_cameras_of_mixed_sizes_merge_in_their_configured_order():
+    """Cameras of one size back-project together; the merged cloud still lists the cameras in
+    their configured order (a small camera between two of another size)."""
+    small = SIZE // 2
+    k_small = intrinsics(small).tolist()
+    cameras = [depth_camera(0), depth_camera(1, intrinsics=k_small), depth_camera(0, depth_key="d2")]
+    obs = scene_observation((2,))
+    obs["observation.depth.cam1"] = obs["observation.depth.cam1"][:, ::2, ::2].contiguous()
+    obs["d2"] = obs["observation.depth.cam0"].flip(-1).clone()
+    merged = pcs.DepthToPointCloudStep(cameras=cameras).observation(dict(obs))[KEY]
+    alone = [pcs.DepthToPointCloudStep(cameras=[c]).observation(dict(obs))[KEY] for c in cameras]
+    assert merged.shape == (2, 2 * SIZE * SIZE + small * small, 3)
+    torch.testing.assert_close(merged, torch.cat(alone, dim=1), equal_nan=True)
+
+
 def test_depth_step_passes_a_ready_cloud_and_names_missing_cameras():
     step = pcs.DepthToPointCloudStep(cameras=[depth_camera(0), depth_camera(1)])
     ready = {KEY: torch.rand(1, 10, 3)}
