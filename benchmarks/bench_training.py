@@ -2,7 +2,7 @@
 (data loading, the pre-processor, forward, backward, the optimizer), for PointFlowMatch's presets
 beside LeRobot's ``diffusion`` on the image, same machine and batch.
 
-    python benchmarks/bench_training.py                       # every row, about 10 minutes here
+    python benchmarks/bench_training.py                       # every row, about 15 minutes here
     python benchmarks/bench_training.py --rows pfm_cpu diffusion_image --steps 30
     python benchmarks/bench_training.py --quick               # smoke test, about 2 minutes
     python benchmarks/bench_training.py --json /tmp/training.json
@@ -14,6 +14,8 @@ Rows (``--rows``):
   ``--ema``), on a Panda ``open_drawer`` dataset of 256-point clouds.
 - ``pfm_metaworld``: ``--config_path configs/metaworld.json`` (the Meta-World preset) on the same
   task recorded with 512-point clouds (Meta-World's size; the state and action are the Panda's).
+- ``pfm_cpu_fast``, ``pfm_metaworld_fast``: the same with ``PFM_FAST_DATASET=1``, as
+  ``pfm-quickstart`` and ``pfm-benchmark`` run lerobot-train (the other rows run without it).
 - ``diffusion_image``: LeRobot's ``diffusion`` on the 96 px ``front`` image of the same scenes
   (the benchmark's image baseline, the ``cpu_long`` budget's flags: random-weight ResNet-18 with
   group norm, U-Net widths 32, 64, 128, 84 px crop), at the CPU preset's batch and workers.
@@ -43,7 +45,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 TASK = "open_drawer"
 PARTS = ("data", "prep", "forward", "backward", "optim")
-DATA_SHARE_TARGET = 0.10  # the bound on data loading's share of a step
+DATA_SHARE_TARGET = 0.10
+FAST_DATASET = "PFM_FAST_DATASET"  # the plugin's faster chunk queries (docs/training.md)
+DATASETS = {  # the dataset each row reads
+    "pfm_cpu": "cloud256",
+    "pfm_cpu_fast": "cloud256",
+    "pfm_metaworld": "cloud512",
+    "pfm_metaworld_fast": "cloud512",
+    "diffusion_image": "image",
+}  # the bound on data loading's share of a step
 
 
 def diffusion_image_flags() -> list[str]:
@@ -72,7 +82,7 @@ def rows(data: dict[str, Path]) -> dict[str, dict]:
 
     cpu, metaworld = preset("cpu"), preset("metaworld")
     ema = compat.ema_train_flags(True, cpu["policy"]["ema_half_life_steps"])
-    return {
+    table = {
         "pfm_cpu": {
             "what": "PointFlowMatch, CPU preset (configs/cpu.json), 256 points",
             "flags": [f"--config_path={REPO / 'configs' / 'cpu.json'}", *ema],
@@ -96,6 +106,12 @@ def rows(data: dict[str, Path]) -> dict[str, dict]:
             "batch": cpu["batch_size"],
         },
     }
+    for name in ("pfm_cpu", "pfm_metaworld"):  # as pfm-quickstart and pfm-benchmark run them
+        table[f"{name}_fast"] = table[name] | {
+            "what": table[name]["what"] + f", {FAST_DATASET}=1",
+            "env": {FAST_DATASET: "1"},
+        }
+    return table
 
 
 # ----------------------------------------------------------------------------- one row (worker)
@@ -179,7 +195,8 @@ def run_row(name: str, row: dict, warmup: int, steps: int, work: Path) -> dict:
         *compat.train_cli_flags(eval_freq=0),
         f"--output_dir={work / name}",
     ]
-    env = os.environ | {"HF_HUB_OFFLINE": "1", "PYTHONPATH": os.pathsep.join([str(REPO), *sys.path])}
+    env = {k: v for k, v in os.environ.items() if k != FAST_DATASET} | row.get("env", {})
+    env |= {"HF_HUB_OFFLINE": "1", "PYTHONPATH": os.pathsep.join([str(REPO), *sys.path])}
     command = [sys.executable, __file__, "--worker", str(out), "--", *argv]
     result = subprocess.run(command, capture_output=True, text=True, env=env)
     if result.returncode != 0:
@@ -222,7 +239,7 @@ def print_table(results: dict[str, dict], threads: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rows", nargs="+", default=["pfm_cpu", "pfm_metaworld", "diffusion_image"])
+    parser.add_argument("--rows", nargs="+", default=list(DATASETS))
     parser.add_argument("--warmup", type=int, default=10, help="steps dropped first")
     parser.add_argument("--steps", type=int, default=50, help="timed steps after the warm-up")
     parser.add_argument("--episodes", type=int, default=10, help="demos recorded per dataset")
@@ -242,12 +259,11 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory(prefix="pfm_bench_training_") as tmp:
         work = Path(tmp)
-        needed = {"pfm_cpu": "cloud256", "pfm_metaworld": "cloud512", "diffusion_image": "image"}
         data = {}
         for name in args.rows:
-            if name not in needed:
-                parser.error(f"unknown row {name!r}; rows: {sorted(needed)}")
-            kind = needed[name]
+            if name not in DATASETS:
+                parser.error(f"unknown row {name!r}; rows: {list(DATASETS)}")
+            kind = DATASETS[name]
             if kind not in data:
                 points = 512 if kind == "cloud512" else 256
                 data[kind] = record_demos(work / kind, episodes, points, image=kind == "image")
