@@ -45,6 +45,13 @@ FPS = 10
 EPISODE_TIME_S = 60  # LeRobot's wall-clock limit per episode, beyond any task's time limit
 
 
+def crop_box(task: str) -> tuple[list[float], list[float]]:
+    """The cloud's crop box (world frame, metres): the task's workspace, its floor just above the
+    table top as the env's clouds have it."""
+    workspace = make_task(task).info.workspace
+    return [*workspace.low[:2], TABLE_TOP + TABLE_CLEARANCE], list(workspace.high)
+
+
 def robot_flags(args: argparse.Namespace, seed: int, outcomes: Path) -> list[str]:
     return [
         "--robot.type=pfm_sim_panda",
@@ -117,8 +124,7 @@ def main(argv: list[str] | None = None) -> None:
         )  # fmt: skip
     expert = summarize(demo_outcomes)
 
-    workspace = make_task(args.task).info.workspace
-    low = [*workspace.low[:2], TABLE_TOP + TABLE_CLEARANCE]
+    low, high = crop_box(args.task)
     timed(
         "train",
         [cli.console_script("lerobot-train"), "--policy.type=pointflowmatch",
@@ -126,7 +132,7 @@ def main(argv: list[str] | None = None) -> None:
          f"--policy.cloud.calibration={calibration}",
          "--policy.cloud.min_depth=0.011",  # LeRobot's depth video gives no-return pixels back at 10 mm
          f"--policy.cloud.crop_low=[{','.join(map(str, low))}]",
-         f"--policy.cloud.crop_high=[{','.join(map(str, workspace.high))}]",
+         f"--policy.cloud.crop_high=[{','.join(map(str, high))}]",
          f"--policy.cloud.num_points={args.points}", "--policy.device=cpu", "--policy.push_to_hub=false",
          f"--steps={args.steps}", f"--batch_size={args.batch_size}", f"--save_freq={args.steps}",
          f"--log_freq={max(1, args.steps // 20)}", "--num_workers=2", f"--seed={args.seed}",

@@ -77,7 +77,8 @@ def preset(name: str) -> dict:
 
 
 def rows(data: dict[str, Path]) -> dict[str, dict]:
-    """Each row: its lerobot-train flags, the dataset it reads and its batch size."""
+    """Each row: its lerobot-train flags, the dataset it reads (None where ``data`` lacks it: a
+    row not asked for) and its batch size."""
     from lerobot_pointflowmatch import compat
 
     cpu, metaworld = preset("cpu"), preset("metaworld")
@@ -86,13 +87,13 @@ def rows(data: dict[str, Path]) -> dict[str, dict]:
         "pfm_cpu": {
             "what": "PointFlowMatch, CPU preset (configs/cpu.json), 256 points",
             "flags": [f"--config_path={REPO / 'configs' / 'cpu.json'}", *ema],
-            "data": data["cloud256"],
+            "data": data.get("cloud256"),
             "batch": cpu["batch_size"],
         },
         "pfm_metaworld": {
             "what": "PointFlowMatch, Meta-World preset (configs/metaworld.json), 512 points",
             "flags": [f"--config_path={REPO / 'configs' / 'metaworld.json'}"],
-            "data": data["cloud512"],
+            "data": data.get("cloud512"),
             "batch": metaworld["batch_size"],
         },
         "diffusion_image": {
@@ -102,7 +103,7 @@ def rows(data: dict[str, Path]) -> dict[str, dict]:
                 f"--batch_size={cpu['batch_size']}",
                 f"--num_workers={cpu['num_workers']}",
             ],
-            "data": data["image"],
+            "data": data.get("image"),
             "batch": cpu["batch_size"],
         },
     }

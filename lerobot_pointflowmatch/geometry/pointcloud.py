@@ -228,40 +228,73 @@ def statistical_outlier_mask(
 
     For each valid point, d = the mean distance to its ``num_neighbors`` nearest valid points
     (the point itself included, as open3d counts it). A point is kept when
-    ``d < mean(d) + std_ratio * std(d)``, mean and (sample) standard deviation over its cloud.
+    ``d < mean(d) + std_ratio * std(d)``, mean and (sample) standard deviation over its cloud,
+    all in float64 as open3d computes them.
 
-    Exact k-nearest neighbours by brute force, in chunks of queries: O(N^2) per cloud, so run
-    it after voxel downsampling (a few thousand points).
+    Exact k-nearest neighbours: on the CPU from a k-d tree per cloud (scipy's ``cKDTree``,
+    O(N log N), on ``torch.get_num_threads()`` workers); on other devices by brute force in
+    chunks of queries (O(N^2) per cloud, which a GPU runs fast on a few thousand points).
 
     Args:
         points: (B, N, C), xyz first. valid: (B, N).
         num_neighbors: k >= 1. std_ratio: > 0.
-        chunk_size: query points per chunk (bounds memory at B * chunk * N floats).
+        chunk_size: brute force only: query points per chunk (bounds memory at B * chunk * N
+            floats).
     Returns:
         The new (B, N) validity mask.
     """
     if num_neighbors < 1 or std_ratio <= 0:
         raise ValueError(f"need num_neighbors >= 1 and std_ratio > 0, got {num_neighbors} and {std_ratio}.")
-    b, n, _ = points.shape
-    xyz = points[..., :3]
-    k = min(num_neighbors, n)
-    if chunk_size is None:
-        chunk_size = max(1, int(2**25 // max(1, b * n)))  # about 128 MB of float32 distances
-    far = torch.finfo(xyz.dtype).max
-    mean_dist = torch.empty(b, n, dtype=xyz.dtype, device=xyz.device)
-    for lo in range(0, n, chunk_size):
-        d2 = torch.cdist(xyz[:, lo : lo + chunk_size], xyz).square_()  # (B, chunk, N)
-        d2.masked_fill_(~valid[:, None, :], far)
-        nearest = torch.topk(d2, k, dim=-1, largest=False).values  # (B, chunk, k)
-        found = nearest < far
-        dist = torch.where(found, nearest.clamp(min=0).sqrt(), torch.zeros_like(nearest))
-        mean_dist[:, lo : lo + chunk_size] = dist.sum(-1) / found.sum(-1).clamp(min=1)
-    count = valid.sum(-1, keepdim=True).to(xyz.dtype)
+    xyz = points[..., :3].detach()
+    if xyz.device.type == "cpu":
+        mean_dist = _mean_neighbour_distance_kdtree(xyz, valid, num_neighbors)
+    else:
+        mean_dist = _mean_neighbour_distance_brute_force(xyz, valid, num_neighbors, chunk_size)
+    count = valid.sum(-1, keepdim=True).to(mean_dist.dtype)
     masked = torch.where(valid, mean_dist, torch.zeros_like(mean_dist))
     cloud_mean = masked.sum(-1, keepdim=True) / count.clamp(min=1)
     var = (torch.where(valid, mean_dist - cloud_mean, torch.zeros_like(mean_dist)) ** 2).sum(-1, keepdim=True)
     std = (var / (count - 1).clamp(min=1)).sqrt()
     return valid & (mean_dist < cloud_mean + std_ratio * std)
+
+
+def _mean_neighbour_distance_kdtree(xyz: Tensor, valid: Tensor, num_neighbors: int) -> Tensor:
+    """(B, N) float64: each valid point's mean distance to its k nearest valid points (itself
+    included; fewer when the cloud has fewer), 0 for invalid rows."""
+    from scipy.spatial import cKDTree  # imported here: the GPU path and the rest never need it
+
+    mean_dist = torch.zeros(valid.shape, dtype=torch.float64)
+    workers = max(1, torch.get_num_threads())
+    for b in range(xyz.shape[0]):
+        rows = valid[b].nonzero().flatten()
+        if len(rows) == 0:
+            continue
+        cloud = xyz[b, rows].to(torch.float64).numpy()
+        k = min(num_neighbors, len(rows))
+        distances, _ = cKDTree(cloud).query(cloud, k=k, workers=workers)
+        mean_dist[b, rows] = torch.from_numpy(np.asarray(distances).reshape(len(rows), k).mean(axis=1))
+    return mean_dist
+
+
+def _mean_neighbour_distance_brute_force(
+    xyz: Tensor, valid: Tensor, num_neighbors: int, chunk_size: int | None
+) -> Tensor:
+    """As :func:`_mean_neighbour_distance_kdtree`, by brute force on ``xyz``'s device."""
+    b, n, _ = xyz.shape
+    k = min(num_neighbors, n)
+    if chunk_size is None:
+        chunk_size = max(1, int(2**25 // max(1, b * n)))  # about 128 MB of float32 distances
+    far = torch.finfo(xyz.dtype).max
+    wide = torch.float32 if xyz.device.type == "mps" else torch.float64  # MPS has no float64
+    mean_dist = torch.empty(b, n, dtype=wide, device=xyz.device)
+    for lo in range(0, n, chunk_size):
+        d2 = torch.cdist(xyz[:, lo : lo + chunk_size], xyz).square_()  # (B, chunk, N)
+        d2.masked_fill_(~valid[:, None, :], far)
+        nearest = torch.topk(d2, k, dim=-1, largest=False).values  # (B, chunk, k)
+        found = nearest < far
+        dist = torch.where(found, nearest.clamp(min=0).sqrt(), torch.zeros_like(nearest)).to(wide)
+        mean_dist[:, lo : lo + chunk_size] = dist.sum(-1) / found.sum(-1).clamp(min=1)
+    return torch.where(valid, mean_dist, torch.zeros_like(mean_dist))
 
 
 def check_not_empty(valid: Tensor, step: str, offset: int = 0) -> None:

@@ -437,9 +437,11 @@ class VoxelDownsampleStep(PassFeatures, _CloudStep):
 class StatisticalOutlierRemovalStep(PassFeatures, _CloudStep):
     """Drop points whose mean distance to their k nearest neighbours is unusually large.
 
-    For real sensors (flying pixels at depth edges); simulated depth has none. Same rule as
-    open3d's ``remove_statistical_outlier(num_neighbors, std_ratio)``. Brute-force k-NN:
-    place it after voxel downsampling.
+    For real sensors (flying pixels at depth edges, as the depth-noise model of
+    :mod:`~lerobot_pointflowmatch.envs.depth_noise` makes them); exact simulated depth has none.
+    Same rule as open3d's ``remove_statistical_outlier(num_neighbors, std_ratio)``, with exact
+    k-NN (:func:`~lerobot_pointflowmatch.geometry.pointcloud.statistical_outlier_mask`: a k-d
+    tree on the CPU, brute force on a GPU, where voxel downsampling first keeps it fast).
     """
 
     num_neighbors: int = 20

@@ -1,8 +1,8 @@
-"""Smoke tests of benchmarks/bench_latency.py, bench_scaling.py, bench_gpu.py and bench_training.py:
-each runs its
-``--quick`` mode in a subprocess (this interpreter, offline, from a temporary directory) and
-the printed table and the ``--json`` record are checked: the expected rows, positive finite
-times, and no part of a call's time above its total.
+"""Smoke tests of benchmarks/bench_latency.py, bench_scaling.py, bench_gpu.py, bench_training.py and
+bench_depth_noise.py: each runs its ``--quick`` mode (the last: one scene) in a subprocess (this
+interpreter, offline, from a temporary directory) and the printed table and the ``--json`` record
+are checked: the expected rows, positive finite times, and no part of a call's time above its
+total.
 
 The checkers are plain functions, tested on doctored output too, so that a missing row, a
 part above the total or a non-finite time is shown to fail them.
@@ -190,6 +190,31 @@ def test_bench_training_quick(tmp_path: Path) -> None:
         assert row["median_ms"]["forward"] > 0 and row["median_ms"]["backward"] > 0, row
         assert math.isclose(sum(row["share"].values()), 1.0, rel_tol=1e-9), row
         assert math.isclose(row["samples_per_s"] * row["step_ms"] / 1e3, row["batch"], rel_tol=1e-9)
+
+
+@pytest.mark.slow  # renders the robot's four cameras at two noise levels
+def test_bench_depth_noise_one_scene(tmp_path: Path) -> None:
+    """Every (processing, level) row; the exact depth measured against itself has no stray point
+    and, cropped only, covers all of the exact crop."""
+    from lerobot_pointflowmatch import compat
+
+    if compat.LINE != "0.7":
+        pytest.skip("the simulated robot needs LeRobot 0.7")
+    out = tmp_path / "clouds.json"
+    flags = ["--scenes", "1", "--ticks", "0", "--levels", "low", "--json", str(out)]
+    run_script("bench_depth_noise.py", flags, tmp_path)
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["processing"].split(" (")[0], r["level"]) for r in rows[:2]] == [
+        ("crop", "none"),
+        ("crop", "low"),
+    ]
+    assert len(rows) == 8 and {r["level"] for r in rows} == {"none", "low"}
+    for row in rows:
+        assert all(0 <= row[k] <= 1 for k in ("stray_kept", "stray_random", "stray_sampled", "exact_covered"))
+        assert row["points_kept"] > 256, row
+        if row["level"] == "none":
+            assert row["stray_kept"] == row["stray_sampled"] == 0.0, row
+    assert rows[0]["exact_covered"] == 1.0 and rows[0]["median_mm"] == 0.0
 
 
 # ----------------------------------------------------------------------------- the checkers fail

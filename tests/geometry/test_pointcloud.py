@@ -173,6 +173,35 @@ def test_fps_on_the_cpu_picks_what_the_batched_torch_path_picks():
             assert valid[row, cpu[row]].all()
 
 
+def mask_threshold(mean_dist: torch.Tensor, valid: torch.Tensor, std_ratio: float = 2.0) -> torch.Tensor:
+    """Each cloud's mean + std_ratio * std of its valid points' mean distances, (B, 1)."""
+    rows = [mean_dist[b][valid[b]] for b in range(len(valid))]
+    return torch.stack([r.mean() + std_ratio * (r.std() if len(r) > 1 else 0) for r in rows])[:, None]
+
+
+def test_outlier_removal_on_the_cpu_finds_what_brute_force_on_a_gpu_finds():
+    # The CPU's k-d tree and the brute force that other devices run must give the same mean
+    # neighbour distances and so the same mask: invalid rows, a cloud smaller than k included.
+    generator = torch.Generator().manual_seed(0)
+    xyz = torch.randn(3, 1500, 3, generator=generator, dtype=torch.float64)
+    xyz[:, :20] *= 8.0  # a few far points to remove
+    valid = torch.rand(3, 1500, generator=generator) > 0.3
+    valid[2] = torch.arange(1500) < 5  # 5 valid points for 16 neighbours
+    for k in (1, 16):
+        tree = pc._mean_neighbour_distance_kdtree(xyz, valid, k)
+        brute = pc._mean_neighbour_distance_brute_force(xyz, valid, k, chunk_size=256)
+        # cdist's matrix-product formula is exact to about 1e-7 (a point's distance to itself
+        # among them); the tree's distances are exact.
+        torch.testing.assert_close(tree, brute, rtol=0, atol=1e-6)
+    # k = 1 is a point's distance to itself, 0 for all: compare the masks at k = 16.
+    brute_mask = valid & (brute < mask_threshold(brute, valid))
+    assert torch.equal(valid & (tree < mask_threshold(tree, valid)), brute_mask)
+    mask = pc.statistical_outlier_mask(xyz.float(), valid, 16, 2.0)
+    assert mask.dtype == torch.bool and (mask <= valid).all()
+    assert 0 < int((valid[:2] & ~mask[:2]).sum()) < 200  # it removed something, not everything
+    assert not mask[:2, :20][valid[:2, :20]].all()  # some of the far points among them
+
+
 def test_fps_spreads_points_more_evenly_than_random():
     points, valid = coloured_cloud(batch=1, n=3000)
 
