@@ -1,5 +1,5 @@
 """What RealSense-like depth noise does to the policy's cloud, and what the processor's crop, voxel
-grid and statistical outlier removal do about it.
+grid, statistical outlier removal and depth-edge filter do about it.
 
 The simulated robot (``pfm_sim_panda``) is driven by its task's scripted expert through
 ``--scenes`` episodes and observed at the ticks ``--ticks``; one robot per depth-noise level steps in
@@ -47,6 +47,7 @@ class Processing:
     """One setting of the processor's optional steps after the crop."""
 
     name: str
+    edge_jump: float | None = None
     voxel_size: float | None = None
     outlier_neighbors: int = 0
     outlier_std_ratio: float = 2.0
@@ -57,6 +58,8 @@ PROCESSINGS = (
     Processing("crop + voxel 5 mm", voxel_size=0.005),
     Processing("crop + outliers (k 16, 2 std)", outlier_neighbors=16),
     Processing("crop + voxel 5 mm + outliers", voxel_size=0.005, outlier_neighbors=16),
+    Processing("depth edges 3 % + crop", edge_jump=0.03),
+    Processing("depth edges 3 % + crop + outliers", edge_jump=0.03, outlier_neighbors=16),
 )
 
 
@@ -111,6 +114,7 @@ def cloud_steps(calibration: Path, low, high, processing: Processing | None, poi
         calibration=str(calibration),
         crop_low=tuple(low),
         crop_high=tuple(high),
+        edge_jump=processing.edge_jump,
         voxel_size=processing.voxel_size,
         outlier_neighbors=processing.outlier_neighbors,
         outlier_std_ratio=processing.outlier_std_ratio,

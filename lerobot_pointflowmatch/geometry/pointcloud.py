@@ -34,6 +34,7 @@ def depth_to_points(
     cam_to_world: Tensor,
     max_depth: float | None = None,
     min_depth: float | None = None,
+    edge_jump: float | None = None,
 ) -> tuple[Tensor, Tensor]:
     """Back-project metric depth images to world-frame points (OpenCV camera convention).
 
@@ -48,6 +49,8 @@ def depth_to_points(
         max_depth: drop returns farther than this (metres).
         min_depth: drop returns this near or nearer (metres): depth stored as LeRobot video
             comes back clamped to its ``video.depth_min`` (0.01 m) where there was no return.
+        edge_jump: drop the returns at depth edges (:func:`depth_edges` with this ratio), where a
+            stereo camera's flying pixels are.
     Returns:
         points (B, V*H*W, 3) in the world frame (rows without a return are NaN) and valid
         (B, V*H*W).
@@ -74,6 +77,8 @@ def depth_to_points(
         valid &= depth <= max_depth
     if min_depth is not None:
         valid &= depth > min_depth
+    if edge_jump is not None:
+        valid &= ~depth_edges(depth.masked_fill(~valid, float("nan")), edge_jump)
     # Each pixel's world point is origin + z * ray, with the ray R K^-1 (u, v, 1) computed once
     # per camera (not per image when the cameras are fixed): one fused pass over the pixels.
     # No return gives z = NaN, so its point is NaN with no masking pass.
@@ -81,6 +86,35 @@ def depth_to_points(
     z = depth.masked_fill(~valid, float("nan"))
     world = torch.addcmul(origins[:, :, None, None, :], z[..., None], rays)
     return world.reshape(b, v * h * w, 3), valid.reshape(b, v * h * w)
+
+
+def depth_edges(depth: Tensor, ratio: float) -> Tensor:
+    """The pixels at depth edges: those whose depth differs from a 4-neighbour's by more than
+    ``ratio`` times the nearer of the two depths.
+
+    A stereo camera's flying pixels (depth matched across an edge, between the near and the far
+    surface) sit there; so do the true outline pixels on both sides of the edge, which go too.
+    A surface seen obliquely enough that neighbours differ by ``ratio`` of their depth counts as
+    an edge. Pixels without a return (NaN) have no neighbours and make no edge.
+
+    Args:
+        depth: (..., H, W) metres, NaN where there is no return.
+        ratio: > 0, e.g. 0.03: a 3 cm jump between neighbouring pixels at 1 m.
+    Returns:
+        (..., H, W) bool.
+    """
+    if ratio <= 0:
+        raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {ratio}.")
+    edges = torch.zeros(depth.shape, dtype=torch.bool, device=depth.device)
+    for dim in (-1, -2):
+        n = depth.shape[dim]
+        if n < 2:
+            continue
+        first, second = depth.narrow(dim, 0, n - 1), depth.narrow(dim, 1, n - 1)
+        jump = (first - second).abs() > ratio * torch.minimum(first, second)  # NaN compares False
+        edges.narrow(dim, 0, n - 1).logical_or_(jump)
+        edges.narrow(dim, 1, n - 1).logical_or_(jump)
+    return edges
 
 
 def same_for_every_image(matrix: Tensor) -> bool:

@@ -60,6 +60,10 @@ class PointCloudProcessingConfig:
         min_depth: metres; depth returns this near or nearer are dropped. For depth that
             LeRobot 0.6+ stored as video, set it just above the dataset's ``video.depth_min``
             (0.01 m by default), where pixels without a return come back.
+        edge_jump: drop the depth returns at edges, where neighbouring pixels differ by more
+            than this fraction of their depth (0.03: 3 cm at 1 m): a stereo camera's flying
+            pixels, and the outline pixels on both sides of the edge with them
+            (:func:`~lerobot_pointflowmatch.geometry.pointcloud.depth_edges`). None: off.
         source_keys: keys a ready cloud may arrive under besides the policy's
             ``pointcloud_key`` (lerobot-eval 0.4.4 passes an env's cloud as
             ``observation.environment_state``).
@@ -79,6 +83,7 @@ class PointCloudProcessingConfig:
     depth_scale: float = 1.0
     max_depth: float | None = None
     min_depth: float | None = None
+    edge_jump: float | None = None
     source_keys: tuple[str, ...] = ("observation.environment_state",)
     crop_low: tuple[float, float, float] | None = None
     crop_high: tuple[float, float, float] | None = None
@@ -166,6 +171,11 @@ class PointCloudProcessingConfig:
                 f"cloud.min_depth={self.min_depth} must be >= 0 metres and below "
                 f"cloud.max_depth={self.max_depth}."
             )
+        if self.edge_jump is not None and not (self.edge_jump > 0 and self.cameras):
+            out.append(
+                f"cloud.edge_jump={self.edge_jump} needs depth cameras (cloud.calibration or "
+                "cloud.cameras) and a value > 0 (a fraction of the depth, e.g. 0.03)."
+            )
         resizing = [
             name
             for name, on in (
@@ -232,6 +242,7 @@ def pointcloud_steps(
                 depth_scale=config.depth_scale,
                 max_depth=config.max_depth,
                 min_depth=config.min_depth,
+                edge_jump=config.edge_jump,
                 use_color=use_color,
                 output_key=key,
             )

@@ -208,6 +208,9 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
         depth_scale: metres per depth unit (1 for metres, 0.001 for millimetres).
         max_depth: metres; farther returns are dropped (None keeps all).
         min_depth: metres; returns at this depth or nearer are dropped (None keeps all).
+        edge_jump: drop returns at depth edges, where neighbouring pixels differ by more than
+            this fraction of the depth (flying pixels;
+            :func:`~lerobot_pointflowmatch.geometry.pointcloud.depth_edges`). None keeps all.
         use_color: append rgb in [0, 1] from each camera's ``color_key``.
         output_key: where the merged cloud goes.
     """
@@ -216,6 +219,7 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
     depth_scale: float = 1.0
     max_depth: float | None = None
     min_depth: float | None = None
+    edge_jump: float | None = None
     use_color: bool = False
     output_key: str = OBS_POINTCLOUD
 
@@ -225,6 +229,8 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
             raise ValueError("DepthToPointCloudStep needs at least one camera.")
         if self.depth_scale <= 0:
             raise ValueError(f"depth_scale must be > 0 (metres per depth unit), got {self.depth_scale}.")
+        if self.edge_jump is not None and self.edge_jump <= 0:
+            raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {self.edge_jump}.")
         if self.use_color:
             missing = [c.depth_key for c in self.cameras if not c.color_key]
             if missing:
@@ -291,6 +297,7 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
                 _stack_matrices([extrinsics[i] for i in group]),
                 self.max_depth,
                 self.min_depth,
+                self.edge_jump,
             )
             if self.use_color:
                 batch, h, w = depths[group[0]].shape
@@ -359,6 +366,7 @@ class DepthToPointCloudStep(PassFeatures, ObservationProcessorStep):
             "depth_scale": self.depth_scale,
             "max_depth": self.max_depth,
             "min_depth": self.min_depth,
+            "edge_jump": self.edge_jump,
             "use_color": self.use_color,
             "output_key": self.output_key,
         }

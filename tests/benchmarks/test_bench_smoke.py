@@ -208,7 +208,10 @@ def test_bench_depth_noise_one_scene(tmp_path: Path) -> None:
         ("crop", "none"),
         ("crop", "low"),
     ]
-    assert len(rows) == 8 and {r["level"] for r in rows} == {"none", "low"}
+    assert len(rows) == 2 * len({r["processing"] for r in rows}) >= 12 and {r["level"] for r in rows} == {
+        "none",
+        "low",
+    }
     for row in rows:
         assert all(0 <= row[k] <= 1 for k in ("stray_kept", "stray_random", "stray_sampled", "exact_covered"))
         assert row["points_kept"] > 256, row

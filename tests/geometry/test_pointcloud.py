@@ -85,6 +85,32 @@ def test_compact_moves_the_valid_points_first_in_their_order():
     assert same is points and same_valid is valid
 
 
+def test_depth_edges_drop_both_sides_of_a_jump_and_what_flies_between():
+    # A near plane (1 m) left of a far one (2 m), a flying pixel at 1.5 m on the edge, a slope
+    # of 1 mm per pixel and a hole: only the pixels beside a jump of more than 3 % go.
+    depth = torch.full((1, 1, 5, 8), 2.0, dtype=torch.float64)
+    depth[..., :3] = 1.0
+    depth[..., 2, 3] = 1.5  # flies between the two
+    depth[..., 4, :] = 2.0 + 0.001 * torch.arange(8)  # a gentle slope: no edge
+    depth[..., 4, :3] = 1.0
+    depth[..., 0, 6] = float("nan")  # no return: no edge around it
+    edges = pc.depth_edges(depth, 0.03)[0, 0]
+    expected = torch.zeros(5, 8, dtype=torch.bool)
+    expected[:, 2:4] = True  # the near plane's outline, the far plane's first column, the flyer
+    expected[2, 4] = True  # the far pixel right of the flying one
+    assert torch.equal(edges, expected)
+    points, valid = pc.depth_to_points(
+        depth,
+        torch.eye(3, dtype=torch.float64)[None],
+        torch.eye(4, dtype=torch.float64)[None],
+        edge_jump=0.03,
+    )
+    assert torch.equal(valid.reshape(5, 8), ~edges & depth[0, 0].isfinite())
+    assert points[~valid].isnan().all() and points[valid].isfinite().all()
+    with pytest.raises(ValueError, match="edge_jump must be > 0"):
+        pc.depth_edges(depth, 0.0)
+
+
 def test_depth_to_points_rejects_mismatched_cameras():
     with pytest.raises(ValueError, match="2 depth images but 3 intrinsics"):
         pc.depth_to_points(torch.ones(1, 2, 4, 4), torch.eye(3).expand(3, 3, 3), torch.eye(4).expand(2, 4, 4))

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from policy_helpers import run_cli, synthetic_train_flags
 
 import lerobot_pointflowmatch  # noqa: F401  (registers the steps)
 from lerobot_pointflowmatch import compat
+from lerobot_pointflowmatch.geometry import pointcloud as pc
 from lerobot_pointflowmatch.geometry.pointcloud import EmptyPointCloudError
 from lerobot_pointflowmatch.processor import pointcloud_steps as pcs
 from lerobot_pointflowmatch.processor.config import PointCloudProcessingConfig, pointcloud_steps
@@ -449,6 +451,23 @@ def test_config_problems_say_what_to_change():
         PointCloudProcessingConfig(crop_low=(0, 0, 0), num_points=8).problems()
     )
     assert not PointCloudProcessingConfig(voxel_size=0.01, num_points=8).problems()
+    assert "needs depth cameras" in " ".join(PointCloudProcessingConfig(edge_jump=0.03).problems())
+
+
+def test_the_edge_filter_drops_the_depth_steps_outline_and_is_saved():
+    # The ray-traced scene's depth edges (object outlines) are dropped, the rest kept as it was.
+    config = PointCloudProcessingConfig(cameras=[depth_camera(0)], edge_jump=0.03, num_points=64)
+    with_edges, without = (
+        pointcloud_steps(c, KEY, use_color=False)[0] for c in (config, replace(config, edge_jump=None))
+    )
+    assert with_edges.get_config()["edge_jump"] == 0.03 and without.get_config()["edge_jump"] is None
+    observation = scene_observation()
+    kept = with_edges.observation(dict(observation))[KEY].isfinite().all(-1)
+    everything = without.observation(dict(observation))[KEY].isfinite().all(-1)
+    depth = observation["observation.depth.cam0"].double()
+    edges = pc.depth_edges(depth.masked_fill(depth <= 0, float("nan")), 0.03).flatten()
+    assert 0 < int(edges.sum()) < SIZE * SIZE // 4  # the scene has edges, not only edges
+    assert torch.equal(kept.flatten(), everything.flatten() & ~edges)
 
 
 # --------------------------------------------------------------------------- inside the policy
