@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import statistics
 from pathlib import Path
 
 import pytest
@@ -378,3 +379,82 @@ def test_report_only_writes_docs_results_metaworld_again_from_its_record_table_f
         return [line for line in text.splitlines() if line.startswith("|")]
 
     assert tables((tmp_path / "RESULTS_metaworld.md").read_text()) == tables(report.read_text())
+
+
+def test_a_run_beyond_dp3s_subset_lists_its_tasks_as_rows_with_group_means_and_targets(tmp_path):
+    from lerobot_pointflowmatch.envs.metaworld.tasks import TASKS as MT50
+
+    # All 50 tasks on seed 0, one of them on seed 1 too: each task's statistic is DP3's published
+    # value + 1 (so at or above on all), but basketball (DP3 98) falls to 60 on seed 0.
+    published = json.loads(
+        (REPOSITORY / "benchmarking/pfm_benchmark/data/metaworld_published.json").read_text()
+    )
+    dp3 = {t: published["dp3"][t]["dp3"][0] for t in MT50}
+    stat = {t: min(100.0, dp3[t] + 1) for t in MT50} | {"basketball-v3": 60.0}
+    record = metaworld_record("metaworld", {t: stat[t] - 5 for t in MT50}, {t: [stat[t]] * 5 for t in MT50})
+    record["runs"]["reach-v3"]["pfm_cfm"]["1"] = record["runs"]["reach-v3"]["pfm_cfm"]["0"]
+    for task in MT50:
+        record["runs"][task]["expert"] = {"0": {"main": {"success": 100.0, "n_episodes": 50}}}
+        record["runs"][task]["random_actions"] = {"0": {"main": {"success": 0.0, "n_episodes": 50}}}
+    record["settings"]["seeds"], record["settings"]["methods"] = (
+        [0, 1],
+        ["pfm_cfm", "random_actions", "expert"],
+    )
+    record_json, results_md = tmp_path / "mt50.json", tmp_path / "RESULTS.md"
+    record_json.write_text(json.dumps(record))
+    argv = [
+        "--suite",
+        "metaworld",
+        "--budget",
+        "metaworld",
+        "--tasks",
+        *MT50,
+        "--seeds",
+        "0",
+        "1",
+        "--resume",
+    ]
+    cli.main([*argv, "--report-only", "--results-json", str(record_json), "--results", str(results_md)])
+    markdown = results_md.read_text()
+    groups_named = ("easy", "medium", "hard", "very hard")
+    rows = {r[1].strip("`"): r for r in table_rows(markdown, "") if len(r) == 10 and r[0] in groups_named}
+    assert set(rows) == set(MT50)
+    basket = published["dp3"]["basketball-v3"]
+    assert rows["basketball-v3"] == [
+        "medium", "`basketball-v3`", "1", "100", "0", "55.0", "60.0",
+        "{:g} ± {:g}".format(*basket["dp3"]), "{:g} ± {:g}".format(*basket["diffusion_policy"]), "-38.0",
+    ]  # fmt: skip
+    assert rows["reach-v3"][2] == "2" and rows["reach-v3"][6] == f"{stat['reach-v3']:.1f} ± 0.0"
+    groups = {
+        row[0]: row
+        for row in table_rows(markdown, "")
+        if row[0] in ("easy", "medium", "hard", "very hard", "all") and row[1].isdigit()
+    }
+    assert [groups[g][1] for g in ("easy", "medium", "hard", "very hard", "all")] == [
+        "28",
+        "11",
+        "6",
+        "5",
+        "50",
+    ]
+    assert (
+        groups["easy"][4] == "90.9" and groups["all"][4] == "73.1"
+    )  # DP3's group means and its 50-task mean
+    assert groups["easy"][6] == "21" and groups["easy"][9] == "88.2 ± 1.1"  # MP1 on the 34 tasks it reports
+    # Seed 1 has one task only: the means are seed 0's, complete.
+    mean = statistics.fmean(stat.values())
+    assert groups["all"][3] == f"{mean:.1f}"
+    assert f"the mean over all 50 tasks {mean:.1f} against DP3's 73.1" in markdown
+    assert "at or above DP3 on 49 of the 50 tasks with a result (target: 34 of 50)" in markdown
+    assert "Shortest of DP3: `basketball-v3` -38.0." in markdown
+    # A task without a result yet: its row says so and the means turn partial.
+    del record["runs"]["reach-v3"]["pfm_cfm"]
+    record_json.write_text(json.dumps(record))
+    cli.main([*argv, "--report-only", "--results-json", str(record_json), "--results", str(results_md)])
+    markdown = results_md.read_text()
+    assert "| easy | `reach-v3` | 0 | 100 | 0 | – | – |" in markdown
+    assert "*" in table_rows(markdown, "all")[0][3] and "49 of 50 tasks" in table_rows(markdown, "all")[0][3]
+    assert "not yet: 49 of the 50 tasks have a result" in markdown
+    done = [t for t in MT50 if t != "reach-v3"]
+    ours, theirs = statistics.fmean(stat[t] for t in done), statistics.fmean(dp3[t] for t in done)
+    assert f"So far, on the 49 tasks with a result: {ours:.1f} against DP3's {theirs:.1f}" in markdown

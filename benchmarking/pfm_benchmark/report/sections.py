@@ -36,6 +36,7 @@ from pfm_benchmark.report.numbers import (
     swept_ks,
     table_methods,
 )
+from pfm_benchmark.report.whole_table import is_whole_table, whole_table_lines
 from pfm_benchmark.settings import Settings
 
 
@@ -245,8 +246,21 @@ def k_sweep_text(ks: list[int], own_ks: list[int]) -> str:
 
 # ----------------------------------------------------------------------------- the tables
 def success_section(view: View) -> list[str]:
-    """``## Success rate (%)``: methods x tasks, the seeds behind each, the plot."""
+    """``## Success rate (%)``: methods x tasks, the seeds behind each, the plot; beyond DP3's 12
+    Meta-World tasks, a row per task (:mod:`~pfm_benchmark.report.whole_table`)."""
     results, tasks, methods = view.results, view.tasks, view.methods
+    trained = [m for m in methods if METHODS[m].policy_type == "pointflowmatch"]
+    if view.metaworld and is_whole_table(tasks) and trained:
+        return [
+            "## Success rate (%)",
+            "",
+            *whole_table_lines(results, tasks, trained[0]),
+            "",
+            METAWORLD_NOTES[1],
+            "",
+            f"![success per task]({view.png_names[0]})",
+            "",
+        ]
     return [
         "## Success rate (%)",
         "",
