@@ -4,7 +4,8 @@
 
 For each camera count, clouds are back-projected from depth rendered by our simulator
 (128x128 per camera, ``--frames`` different scenes), then both pipelines do the same
-work: crop to the task's workspace, voxel downsampling (``--voxel``), random sampling to
+work: crop to the task's workspace, voxel downsampling (``--voxel``), with ``--outliers K``
+statistical outlier removal (k neighbours, 2 standard deviations), random sampling to
 ``--points``. Ours runs the registered steps (``pointflowmatch_pointcloud_crop``,
 ``_voxel_downsample``, ``_pointcloud_sample``) on one frame and on a batch of ``--batch``
 frames at once, on ``--device``; open3d (CPU only) runs its ``crop``,
@@ -30,6 +31,7 @@ from lerobot_pointflowmatch.processor.pointcloud_steps import join_missing
 
 CAMERAS = ("front", "left_shoulder", "right_shoulder", "overhead", "wrist")
 KEY = "observation.pointcloud"
+OUTLIER_STD_RATIO = 2.0
 
 
 def simulator_clouds(task: str, frames: int, size: int) -> tuple[dict[int, torch.Tensor], tuple, tuple]:
@@ -63,11 +65,15 @@ def median_seconds(fn, repeats: int, sync=lambda: None) -> float:
     return statistics.median(times)
 
 
-def open3d_pipeline(o3d, clouds: list[np.ndarray], box, voxel: float, points: int, rng) -> list[np.ndarray]:
+def open3d_pipeline(
+    o3d, clouds: list[np.ndarray], box, voxel: float, points: int, rng, outliers: int = 0
+) -> list[np.ndarray]:
     out = []
     for cloud in clouds:
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.astype(np.float64)))
         pcd = pcd.crop(box).voxel_down_sample(voxel)
+        if outliers:
+            pcd = pcd.remove_statistical_outlier(outliers, OUTLIER_STD_RATIO)[0]
         kept = np.asarray(pcd.points)
         out.append(kept[rng.choice(len(kept), points, replace=len(kept) < points)])
     return out
@@ -87,6 +93,12 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=1024)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--outliers",
+        type=int,
+        default=0,
+        help="k of statistical outlier removal after the voxel grid (0: none)",
+    )
     args = parser.parse_args()
 
     import open3d as o3d
@@ -96,14 +108,20 @@ def main() -> None:
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     clouds, low, high = simulator_clouds(args.task, args.frames, args.size)
     config = PointCloudProcessingConfig(
-        crop_low=low, crop_high=high, voxel_size=args.voxel, num_points=args.points, eval_sampling="random"
+        crop_low=low,
+        crop_high=high,
+        voxel_size=args.voxel,
+        outlier_neighbors=args.outliers,
+        outlier_std_ratio=OUTLIER_STD_RATIO,
+        num_points=args.points,
+        eval_sampling="random",
     )
-    steps = pointcloud_steps(config, KEY, use_color=False)[1:]  # crop, voxel, sample (no key mapping)
+    steps = pointcloud_steps(config, KEY, use_color=False)[1:]  # crop, voxel, (outliers,) sample
     box = o3d.geometry.AxisAlignedBoundingBox(np.array(low), np.array(high))
     rng = np.random.default_rng(0)
 
     def o3d_run(batch: list[np.ndarray]) -> list[np.ndarray]:
-        return open3d_pipeline(o3d, batch, box, args.voxel, args.points, rng)
+        return open3d_pipeline(o3d, batch, box, args.voxel, args.points, rng, args.outliers)
 
     def ours(batch: torch.Tensor) -> torch.Tensor:
         observation = {KEY: batch}
@@ -111,9 +129,10 @@ def main() -> None:
             observation = step.observation(observation)
         return observation[KEY]
 
+    outliers = f"outlier removal (k {args.outliers}) + " if args.outliers else ""
     print(
         f"task {args.task}, {args.size}x{args.size} depth per camera, crop + {args.voxel * 100:g} cm "
-        f"voxel + random {args.points} points; ours on {device} (torch {torch.__version__}, "
+        f"voxel + {outliers}random {args.points} points; ours on {device} (torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads), open3d {o3d.__version__} on the CPU; median of {args.repeats}\n"
     )
     b = args.batch
