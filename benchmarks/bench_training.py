@@ -45,7 +45,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 TASK = "open_drawer"
 PARTS = ("data", "prep", "forward", "backward", "optim")
-DATA_SHARE_TARGET = 0.10
+DATA_SHARE_TARGET = 0.10  # the bound on data loading's share of a step
 FAST_DATASET = "PFM_FAST_DATASET"  # the plugin's faster chunk queries (docs/training.md)
 DATASETS = {  # the dataset each row reads
     "pfm_cpu": "cloud256",
@@ -53,7 +53,7 @@ DATASETS = {  # the dataset each row reads
     "pfm_metaworld": "cloud512",
     "pfm_metaworld_fast": "cloud512",
     "diffusion_image": "image",
-}  # the bound on data loading's share of a step
+}
 
 
 def diffusion_image_flags() -> list[str]:

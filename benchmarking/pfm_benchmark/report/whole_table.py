@@ -17,6 +17,7 @@ import statistics
 from functools import cache
 from pathlib import Path
 
+from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS
 from pfm_benchmark.budgets import METHODS
 from pfm_benchmark.report.numbers import across_tasks, best5_value, cell, main_value, mean_std
 
@@ -34,8 +35,6 @@ def published_table() -> dict:
 
 def is_whole_table(tasks: list[str]) -> bool:
     """Whether a Meta-World run's report lists its tasks as rows: more tasks than DP3's subset."""
-    from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS
-
     return len(tasks) > len(BENCHMARK_TASKS)
 
 
