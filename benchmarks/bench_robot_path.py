@@ -18,6 +18,11 @@ Prints a table (success, 95 % Wilson interval) and writes ``result.json`` in the
 
     python benchmarks/bench_robot_path.py --task open_drawer --output-dir outputs/robot_path
     python benchmarks/bench_robot_path.py --task open_drawer --depth-noise medium ...
+    python benchmarks/bench_robot_path.py --depth-noise low --edge-jump 0.03 --outlier-neighbors 16 ...
+
+``--edge-jump`` and ``--outlier-neighbors`` turn on the pre-processor's depth-edge filter and
+statistical outlier removal (``--policy.cloud.edge_jump`` / ``outlier_neighbors``) for training;
+the checkpoint's saved pre-processor applies them in the rollout and in lerobot-eval too.
 
 ``--demos-from <earlier run folder>`` trains on the demos and calibration an earlier run recorded
 (same task and depth noise). Needs LeRobot 0.7 (its sim-robot episodes and lerobot-rollout).
@@ -77,6 +82,14 @@ def dataset_flags(repo_id: str, root: Path, episodes: int, task: str) -> list[st
     ]
 
 
+def cloud_filter_flags(args: argparse.Namespace) -> list[str]:
+    """The pre-processor's optional filters of stray depth returns, as lerobot-train flags."""
+    flags = [] if args.edge_jump is None else [f"--policy.cloud.edge_jump={args.edge_jump}"]
+    if args.outlier_neighbors:
+        flags.append(f"--policy.cloud.outlier_neighbors={args.outlier_neighbors}")
+    return flags
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="open_drawer")
@@ -87,6 +100,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=50, help="rollout and evaluation episodes")
     parser.add_argument("--depth-noise", default="none", choices=list(LEVELS))
     parser.add_argument("--seed", type=int, default=0, help="training seed")
+    parser.add_argument(
+        "--edge-jump", type=float, default=None, help="--policy.cloud.edge_jump (default: off)"
+    )
+    parser.add_argument(
+        "--outlier-neighbors", type=int, default=0, help="--policy.cloud.outlier_neighbors (default 0: off)"
+    )
     parser.add_argument("--skip-eval", action="store_true", help="no lerobot-eval beside the rollout")
     parser.add_argument(
         "--demos-from",
@@ -133,7 +152,8 @@ def main(argv: list[str] | None = None) -> None:
          "--policy.cloud.min_depth=0.011",  # LeRobot's depth video gives no-return pixels back at 10 mm
          f"--policy.cloud.crop_low=[{','.join(map(str, low))}]",
          f"--policy.cloud.crop_high=[{','.join(map(str, high))}]",
-         f"--policy.cloud.num_points={args.points}", "--policy.device=cpu", "--policy.push_to_hub=false",
+         f"--policy.cloud.num_points={args.points}", *cloud_filter_flags(args),
+         "--policy.device=cpu", "--policy.push_to_hub=false",
          f"--steps={args.steps}", f"--batch_size={args.batch_size}", f"--save_freq={args.steps}",
          f"--log_freq={max(1, args.steps // 20)}", "--num_workers=2", f"--seed={args.seed}",
          *compat.ema_train_flags(True, PointFlowMatchConfig.ema_half_life_steps),  # as the main job
@@ -180,6 +200,8 @@ def main(argv: list[str] | None = None) -> None:
         "train_steps": args.steps,
         "batch_size": args.batch_size,
         "num_points": args.points,
+        "edge_jump": args.edge_jump,
+        "outlier_neighbors": args.outlier_neighbors,
         "train_seed": args.seed,
         "rollout_seeds": [min(seeds), max(seeds)] if seeds else None,
         "rows": [{"what": what, **numbers} for what, numbers in rows],
@@ -187,7 +209,11 @@ def main(argv: list[str] | None = None) -> None:
         "lerobot": compat.LINE,
     }
     (run / "result.json").write_text(json.dumps(result, indent=2) + "\n")
-    print(f"\n{args.task}, depth noise {args.depth_noise}, {expert['episodes']} demos, {args.steps} steps\n")
+    filters = " ".join(cloud_filter_flags(args)) or "no filters"
+    print(
+        f"\n{args.task}, depth noise {args.depth_noise}, {expert['episodes']} demos, {args.steps} steps, "
+        f"{filters}\n"
+    )
     print("| run | episodes | success | 95 % interval |")
     print("|---|---:|---:|---|")
     for what, numbers in rows:
