@@ -338,7 +338,11 @@ def check_not_empty(valid: Tensor, step: str, offset: int = 0) -> None:
     """
     if bool(valid.any(dim=-1).all()):  # a boolean reduction: far cheaper than counting
         return
-    counts = valid.sum(dim=-1)
+    check_counts(valid.sum(dim=-1), step, offset)
+
+
+def check_counts(counts: Tensor, step: str, offset: int = 0) -> None:
+    """:func:`check_not_empty` from each cloud's (B,) point count."""
     if bool((counts == 0).any()):
         empty = (torch.nonzero(counts == 0).flatten() + offset).tolist()
         raise EmptyPointCloudError(

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
+import numpy as np
 import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.processor import EnvTransition, ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
@@ -100,6 +101,8 @@ def _as_matrix(value: Any, size: int, what: str) -> Tensor:
 # On the CPU the batch is processed a few clouds at a time: each elementwise pass then
 # stays in cache, which measured about 1.5x faster per batch than one pass over all of it.
 CPU_CHUNK_POINTS = 2**17
+# The dtypes the compiled CPU kernels take; others (float16, bfloat16) run the torch code.
+CPU_KERNEL_DTYPES = (torch.float32, torch.float64)
 
 
 class _CloudStep(ObservationProcessorStep):
@@ -116,10 +119,24 @@ class _CloudStep(ObservationProcessorStep):
     def process(self, points: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
         raise NotImplementedError
 
+    def process_cpu(self, cloud: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The same as :meth:`process` in one compiled pass over a CPU cloud (L, N, C) with NaN
+        rows (:mod:`~lerobot_pointflowmatch.geometry.cpu_kernels`): the result with NaN rows and
+        each cloud's (L,) point count. None where a step has no such kernel."""
+        return None
+
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         cloud = _get_cloud(observation, self.key, self.step_name)
         lead = tuple(cloud.shape[:-2])
         flat = cloud.reshape(-1, *cloud.shape[-2:])
+        if flat.device.type == "cpu" and flat.dtype in CPU_KERNEL_DTYPES and not flat.requires_grad:
+            compiled = self.process_cpu(np.ascontiguousarray(flat.numpy()))  # one layout to compile
+            if compiled is not None:
+                out, counts = compiled
+                if self.checks_empty:
+                    pc.check_counts(torch.from_numpy(counts), self.checks_empty)
+                observation[self.key] = torch.from_numpy(out).reshape(*lead, *out.shape[-2:])
+                return observation
         per_chunk = (
             len(flat) if flat.device.type != "cpu" else max(1, CPU_CHUNK_POINTS // max(1, flat.shape[1]))
         )
@@ -411,6 +428,13 @@ class PointCloudCropStep(PassFeatures, _CloudStep):
         # and every later step then reads that fraction.
         return pc.compact(points, pc.crop(points, valid, torch.tensor(self.low), torch.tensor(self.high)))
 
+    def process_cpu(self, cloud: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
+
+        # The bounds as process() compares them: float32, then in the cloud's dtype.
+        low, high = (torch.tensor(b).numpy().astype(cloud.dtype) for b in (self.low, self.high))
+        return cpu_kernels.crop(cloud, low, high)
+
     def get_config(self) -> dict[str, Any]:
         return {"low": list(self.low), "high": list(self.high), "key": self.key}
 
@@ -435,6 +459,11 @@ class VoxelDownsampleStep(PassFeatures, _CloudStep):
 
     def process(self, points: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
         return pc.voxel_downsample(points, valid, self.voxel_size)
+
+    def process_cpu(self, cloud: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
+
+        return cpu_kernels.voxel_downsample(cloud, self.voxel_size, np.zeros(3, dtype=cloud.dtype))
 
     def get_config(self) -> dict[str, Any]:
         return {"voxel_size": self.voxel_size, "key": self.key}

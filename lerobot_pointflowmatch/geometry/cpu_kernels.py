@@ -1,0 +1,197 @@
+"""Compiled per-point loops (numba) for the point-cloud steps on the CPU.
+
+Eager torch makes one pass over memory per operation: a crop is a dozen passes over every
+point, a voxel grid a sort. Here each is one loop over the points, cloud by cloud, that gives
+exactly what the torch reference in :mod:`~lerobot_pointflowmatch.geometry.pointcloud` gives
+(same rows, same order, same float arithmetic in the same order); ``tests/geometry`` holds
+them equal. The torch code stays for other devices.
+
+Clouds are NaN-padded C-ordered arrays, (B, N, C) float32 or float64, C >= 3: a row is a point
+when the sum of its xyz is finite, as
+:func:`~lerobot_pointflowmatch.geometry.pointcloud.finite_points` has it. Each kernel is
+compiled on first use for each dtype and cached on disk (numba's ``cache=True``), so a later
+process loads it instead.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+# Dense voxel tables up to this many cells per cloud (an int32 each); a larger extent sorts.
+DENSE_VOXEL_CELLS = 1 << 22
+RADIX_BITS = 8
+MAX_CELL = 2.0**40  # beyond, keys would overflow: a cloud not cropped to a workspace
+TOO_FAR = "the cloud spans too many voxels for a voxel grid; crop it to the workspace first."
+
+
+@numba.njit(cache=True, nogil=True)
+def _is_point(cloud: np.ndarray, b: int, i: int) -> bool:
+    return np.isfinite(cloud[b, i, 0] + cloud[b, i, 1] + cloud[b, i, 2])
+
+
+@numba.njit(cache=True, nogil=True)
+def crop(cloud: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points with ``low <= xyz <= high``, moved to the front of each cloud in their order.
+
+    Args:
+        cloud: (B, N, C). low, high: (3,), the cloud's dtype.
+    Returns:
+        (B, M, C) with NaN rows after each cloud's points, M the largest count; when some cloud
+        keeps all N points nothing moves (the dropped rows become NaN in place), as
+        :func:`~lerobot_pointflowmatch.geometry.pointcloud.compact` does. And the counts (B,).
+    """
+    b_size, n, c = cloud.shape
+    out = np.empty((b_size, n, c), dtype=cloud.dtype)  # pages past the kept rows are never touched
+    counts = np.zeros(b_size, dtype=np.int64)
+    for b in range(b_size):
+        kept = 0
+        for i in range(n):
+            x, y, z = cloud[b, i, 0], cloud[b, i, 1], cloud[b, i, 2]
+            if (
+                np.isfinite(x + y + z)
+                and low[0] <= x <= high[0]
+                and low[1] <= y <= high[1]
+                and low[2] <= z <= high[2]
+            ):
+                for k in range(c):
+                    out[b, kept, k] = cloud[b, i, k]
+                kept += 1
+        counts[b] = kept
+    m = counts.max() if b_size else 0
+    if m == n:  # a cloud kept every point: nothing moves, the dropped rows become NaN in place
+        for b in range(b_size):
+            for i in range(n):
+                x, y, z = cloud[b, i, 0], cloud[b, i, 1], cloud[b, i, 2]
+                inside = (
+                    np.isfinite(x + y + z)
+                    and low[0] <= x <= high[0]
+                    and low[1] <= y <= high[1]
+                    and low[2] <= z <= high[2]
+                )
+                for k in range(c):
+                    out[b, i, k] = cloud[b, i, k] if inside else np.nan
+        return out, counts
+    for b in range(b_size):
+        out[b, counts[b] : m] = np.nan
+    return out[:, :m].copy(), counts  # contiguous: the next step's kernel takes C-ordered arrays
+
+
+@numba.njit(cache=True, nogil=True)
+def _radix_order(keys: np.ndarray, bound: int) -> np.ndarray:
+    """The indices that sort ``keys`` (distinct, in [0, bound)): an LSD radix sort, a few
+    passes over a voxel list instead of a comparison sort's log2(len) passes."""
+    v = len(keys)
+    order, scratch = np.arange(v), np.empty(v, dtype=np.int64)
+    buckets = 1 << RADIX_BITS
+    shift = 0
+    while shift == 0 or (bound - 1) >> shift:
+        start = np.zeros(buckets + 1, dtype=np.int64)
+        for i in range(v):
+            start[((keys[order[i]] >> shift) & (buckets - 1)) + 1] += 1
+        for d in range(buckets):
+            start[d + 1] += start[d]
+        for i in range(v):
+            d = (keys[order[i]] >> shift) & (buckets - 1)
+            scratch[start[d]] = order[i]
+            start[d] += 1
+        order, scratch = scratch, order
+        shift += RADIX_BITS
+    return order
+
+
+@numba.njit(cache=True, nogil=True)
+def voxel_downsample(
+    cloud: np.ndarray, voxel_size: float, origin: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One point per occupied voxel: the centroid (every channel) of its points, each cloud's
+    voxels first in the order of their cells (x, then y, then z), NaN rows after.
+
+    The cell of a point is ``floor((xyz - origin) / voxel_size)`` computed in the cloud's
+    dtype; a voxel's sums add its points in their order, as torch's ``index_add_`` does.
+
+    Args:
+        cloud: (B, N, C). voxel_size: metres, > 0. origin: (3,), the cloud's dtype.
+    Returns:
+        (B, max(M, 1), C), M the largest voxel count, and the counts (B,).
+    """
+    b_size, n, c = cloud.shape
+    size = cloud.dtype.type(voxel_size)
+    cells = np.empty((n, 3), dtype=np.int64)
+    points = np.empty(n, dtype=np.int64)
+    voxel_keys = np.empty(n, dtype=np.int64)
+    sums = np.empty((n, c), dtype=cloud.dtype)  # one cloud's voxels, in the order first met
+    sizes = np.empty(n, dtype=np.int64)
+    centroids = np.empty((b_size, n, c), dtype=cloud.dtype)  # each cloud's, in cell order
+    counts = np.zeros(b_size, dtype=np.int64)
+    table = np.full(0, -1, dtype=np.int32)
+    lo = np.empty(3, dtype=np.int64)
+    span = np.empty(3, dtype=np.int64)
+    for b in range(b_size):
+        p = 0
+        for i in range(n):
+            if _is_point(cloud, b, i):
+                for axis in range(3):
+                    cell = np.floor((cloud[b, i, axis] - origin[axis]) / size)
+                    if not abs(cell) < MAX_CELL:
+                        raise ValueError(TOO_FAR)
+                    cells[p, axis] = np.int64(cell)
+                points[p] = i
+                p += 1
+        if p == 0:
+            continue
+        for axis in range(3):
+            low, high = cells[0, axis], cells[0, axis]
+            for j in range(1, p):
+                low, high = min(low, cells[j, axis]), max(high, cells[j, axis])
+            lo[axis], span[axis] = low, high - low + 1
+        keys = np.empty(p, dtype=np.int64)
+        for j in range(p):
+            keys[j] = ((cells[j, 0] - lo[0]) * span[1] + cells[j, 1] - lo[1]) * span[2] + cells[j, 2] - lo[2]
+        if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0**62:
+            raise ValueError(TOO_FAR)
+        volume = span[0] * span[1] * span[2]
+        v, in_cell_order = 0, False
+        if volume <= DENSE_VOXEL_CELLS:  # a table of cells: one pass, no sort of the points
+            if len(table) < volume:
+                table = np.full(volume, -1, dtype=np.int32)
+            for j in range(p):
+                slot = table[keys[j]]
+                if slot < 0:
+                    slot = v
+                    table[keys[j]] = v
+                    voxel_keys[v] = keys[j]
+                    sizes[v] = 0
+                    for k in range(c):
+                        sums[v, k] = 0
+                    v += 1
+                sizes[slot] += 1
+                for k in range(c):
+                    sums[slot, k] += cloud[b, points[j], k]
+            for s in range(v):  # the table back to empty for the next cloud
+                table[voxel_keys[s]] = -1
+        else:  # a stable sort keeps each voxel's points in their order
+            last, in_cell_order = -1, True
+            for j in np.argsort(keys, kind="mergesort"):
+                if v == 0 or keys[j] != last:
+                    last = keys[j]
+                    voxel_keys[v] = last
+                    sizes[v] = 0
+                    for k in range(c):
+                        sums[v, k] = 0
+                    v += 1
+                sizes[v - 1] += 1
+                for k in range(c):
+                    sums[v - 1, k] += cloud[b, points[j], k]
+        order = np.arange(v) if in_cell_order else _radix_order(voxel_keys[:v], volume)
+        for r in range(v):
+            s = order[r]
+            count = cloud.dtype.type(sizes[s])
+            for k in range(c):
+                centroids[b, r, k] = sums[s, k] / count
+        counts[b] = v
+    m = max(counts.max() if b_size else 0, 1)
+    out = np.full((b_size, m, c), np.nan, dtype=cloud.dtype)
+    for b in range(b_size):
+        out[b, : counts[b]] = centroids[b, : counts[b]]
+    return out, counts
