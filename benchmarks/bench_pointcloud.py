@@ -1,6 +1,7 @@
 """Point-cloud processing speed: our processor steps beside open3d, on the same simulator clouds.
 
     python benchmarks/bench_pointcloud.py [--device cpu|cuda] [--cameras 2 4 5] [--batch 64]
+    python benchmarks/bench_pointcloud.py --threads 1 2 --repeats 15 --json docs/speed/pointcloud_cpu.json
 
 For each camera count, clouds are back-projected from depth rendered by our simulator
 (128x128 per camera, ``--frames`` different scenes), then both pipelines do the same
@@ -8,21 +9,27 @@ work: crop to the task's workspace, voxel downsampling (``--voxel``), with ``--o
 statistical outlier removal (k neighbours, 2 standard deviations), random sampling to
 ``--points``. Ours runs the registered steps (``pointflowmatch_pointcloud_crop``,
 ``_voxel_downsample``, ``_pointcloud_sample``) on one frame and on a batch of ``--batch``
-frames at once, on ``--device``; open3d (CPU only) runs its ``crop``,
+frames at once, on ``--device`` (on the CPU the crop and the voxel grid run their compiled
+loops, ``geometry/cpu_kernels.py``); open3d (CPU only) runs its ``crop``,
 ``voxel_down_sample`` and an exact-count random choice per cloud, as it processes one cloud
 at a time, converting each float32 cloud to the float64 it stores. Times are medians over
-``--repeats``; the last column is open3d's time over ours.
+``--repeats``, one table per ``--threads`` count (torch's threads; open3d's crop and voxel grid
+run on one); the last
+column is open3d's time over ours. ``--json`` writes the rows and what they ran on.
 Requires the ``open3d`` extra (``pip install -e ".[open3d]"``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
+from bench_latency import environment  # this folder is on sys.path when a script of it runs
 
 from lerobot_pointflowmatch.envs.panda.env import PandaPointCloudEnv
 from lerobot_pointflowmatch.geometry import pointcloud as pc
@@ -92,18 +99,18 @@ def main() -> None:
     parser.add_argument("--voxel", type=float, default=0.01)
     parser.add_argument("--points", type=int, default=1024)
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, nargs="+", default=[2])
     parser.add_argument(
         "--outliers",
         type=int,
         default=0,
         help="k of statistical outlier removal after the voxel grid (0: none)",
     )
+    parser.add_argument("--json", type=Path, default=None, help="write the rows here")
     args = parser.parse_args()
 
     import open3d as o3d
 
-    torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     clouds, low, high = simulator_clouds(args.task, args.frames, args.size)
@@ -130,37 +137,55 @@ def main() -> None:
         return observation[KEY]
 
     outliers = f"outlier removal (k {args.outliers}) + " if args.outliers else ""
-    print(
-        f"task {args.task}, {args.size}x{args.size} depth per camera, crop + {args.voxel * 100:g} cm "
-        f"voxel + {outliers}random {args.points} points; ours on {device} (torch {torch.__version__}, "
-        f"{torch.get_num_threads()} threads), open3d {o3d.__version__} on the CPU; median of {args.repeats}\n"
-    )
-    b = args.batch
-    print(
-        f"| cameras | raw points | after crop + voxel | ours ms/frame | open3d ms/frame | ours ms/batch {b} "
-        f"| open3d ms/batch {b} | open3d / ours (batch) |"
-    )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for count in args.cameras:
-        frames = clouds[count]
-        index = torch.arange(args.batch) % len(frames)
-        batch = frames[index].to(device)
-        # open3d gets the same float32 clouds without their missing points (it has no notion of them).
-        numpy_batch = [c[np.isfinite(c).all(-1)] for c in frames[index].numpy()]
-        kept = ours(frames[:1])
-        assert kept.shape == (1, args.points, 3) and bool(torch.isfinite(kept).all())
-        voxels = steps[1].observation(steps[0].observation({KEY: frames[:1]}))[KEY]
-        n_voxels = int(torch.isfinite(voxels).all(-1).sum())
-        # The steps never modify their input, so the same tensors are reused across repeats.
-        t_ours_frame = median_seconds(lambda x=batch[:1]: ours(x), args.repeats * 3, sync)
-        t_ours_batch = median_seconds(lambda x=batch: ours(x), args.repeats, sync)
-        t_o3d_frame = median_seconds(lambda x=numpy_batch[:1]: o3d_run(x), args.repeats * 3)
-        t_o3d_batch = median_seconds(lambda x=numpy_batch: o3d_run(x), args.repeats)
+    rows = []
+    for threads in args.threads:
+        torch.set_num_threads(threads)
         print(
-            f"| {count} | {frames.shape[1]} | {n_voxels} | {t_ours_frame * 1e3:.1f} | "
-            f"{t_o3d_frame * 1e3:.1f} | {t_ours_batch * 1e3:.0f} | {t_o3d_batch * 1e3:.0f} | "
-            f"{t_o3d_batch / t_ours_batch:.1f}x |"
+            f"\ntask {args.task}, {args.size}x{args.size} depth per camera, crop + {args.voxel * 100:g} cm "
+            f"voxel + {outliers}random {args.points} points; ours on {device} (torch {torch.__version__}, "
+            f"{torch.get_num_threads()} threads), open3d {o3d.__version__} on the CPU; median of "
+            f"{args.repeats}\n"
         )
+        b = args.batch
+        print(
+            "| cameras | raw points | after crop + voxel | ours ms/frame | open3d ms/frame | "
+            f"ours ms/batch {b} | open3d ms/batch {b} | open3d / ours (batch) |"
+        )
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for count in args.cameras:
+            frames = clouds[count]
+            index = torch.arange(args.batch) % len(frames)
+            batch = frames[index].to(device)
+            # open3d gets the same float32 clouds without their missing points (it has no notion of them).
+            numpy_batch = [c[np.isfinite(c).all(-1)] for c in frames[index].numpy()]
+            kept = ours(frames[:1])
+            assert kept.shape == (1, args.points, 3) and bool(torch.isfinite(kept).all())
+            voxels = steps[1].observation(steps[0].observation({KEY: frames[:1]}))[KEY]
+            n_voxels = int(torch.isfinite(voxels).all(-1).sum())
+            # The steps never modify their input, so the same tensors are reused across repeats.
+            ms = {
+                "ours_frame": median_seconds(lambda x=batch[:1]: ours(x), args.repeats * 3, sync),
+                "ours_batch": median_seconds(lambda x=batch: ours(x), args.repeats, sync),
+                "open3d_frame": median_seconds(lambda x=numpy_batch[:1]: o3d_run(x), args.repeats * 3),
+                "open3d_batch": median_seconds(lambda x=numpy_batch: o3d_run(x), args.repeats),
+            }
+            ms = {k: 1e3 * v for k, v in ms.items()}
+            ratio = ms["open3d_batch"] / ms["ours_batch"]
+            rows.append(
+                {"threads": threads, "cameras": count, "raw_points": frames.shape[1], "voxels": n_voxels}
+                | {f"{k}_ms": round(v, 2) for k, v in ms.items()}
+                | {"open3d_over_ours_batch": round(ratio, 2)}
+            )
+            print(
+                f"| {count} | {frames.shape[1]} | {n_voxels} | {ms['ours_frame']:.1f} | "
+                f"{ms['open3d_frame']:.1f} | {ms['ours_batch']:.0f} | {ms['open3d_batch']:.0f} | "
+                f"{ratio:.1f}x |"
+            )
+    if args.json:
+        settings = {k: v for k, v in vars(args).items() if k != "json"}
+        record = {"benchmark": "bench_pointcloud", **environment(args.device), "open3d": o3d.__version__}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(record | {"settings": settings, "rows": rows}, indent=1) + "\n")
 
 
 if __name__ == "__main__":
