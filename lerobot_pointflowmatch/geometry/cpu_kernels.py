@@ -31,6 +31,17 @@ def _is_point(cloud: np.ndarray, b: int, i: int) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
+def finite_rows(cloud: np.ndarray) -> np.ndarray:
+    """(B, N) True where a row is a point (its xyz sum finite), one pass over the cloud."""
+    b_size, n, _ = cloud.shape
+    out = np.empty((b_size, n), dtype=np.bool_)
+    for b in range(b_size):
+        for i in range(n):
+            out[b, i] = _is_point(cloud, b, i)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def crop(cloud: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The points with ``low <= xyz <= high``, moved to the front of each cloud in their order.
 
@@ -195,3 +206,110 @@ def voxel_downsample(
     for b in range(b_size):
         out[b, : counts[b]] = centroids[b, : counts[b]]
     return out, counts
+
+
+@numba.njit(cache=True, nogil=True)
+def sample_by_keys(
+    cloud: np.ndarray, valid: np.ndarray, keys: np.ndarray, num_points: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``num_points`` rows per cloud: its valid rows in the order of their ``keys``, smallest
+    first, repeated cyclically when it has fewer; from uniform keys, the random subset that
+    :func:`~lerobot_pointflowmatch.geometry.pointcloud.sample_points` takes.
+
+    Args:
+        cloud: (B, N, C). valid: (B, N) bool. keys: (B, N), one per row. num_points: >= 1.
+    Returns:
+        (B, num_points, C) (a cloud without valid rows gets NaN rows) and the valid counts (B,).
+    """
+    b_size, n, c = cloud.shape
+    out = np.full((b_size, num_points, c), np.nan, dtype=cloud.dtype)
+    counts = np.zeros(b_size, dtype=np.int64)
+    rows = np.empty(n, dtype=np.int64)
+    row_keys = np.empty(n, dtype=keys.dtype)
+    for b in range(b_size):
+        count = 0
+        for i in range(n):
+            if valid[b, i]:
+                rows[count], row_keys[count] = i, keys[b, i]
+                count += 1
+        counts[b] = count
+        if count == 0:
+            continue
+        take = min(count, num_points)
+        if take < count:  # only the keys at or below the take-th smallest are sorted
+            threshold = np.partition(row_keys[:count], take - 1)[take - 1]
+            kept = 0
+            for j in range(count):
+                if row_keys[j] <= threshold:
+                    rows[kept], row_keys[kept] = rows[j], row_keys[j]
+                    kept += 1
+            count = kept
+        order = np.argsort(row_keys[:count], kind="mergesort")[:take]
+        for r in range(num_points):
+            source = rows[order[r % take]]
+            for k in range(c):
+                out[b, r, k] = cloud[b, source, k]
+    return out, counts
+
+
+@numba.njit(cache=True, nogil=True)
+def _has_return(d: np.float32, min_depth: np.float32, max_depth: np.float32) -> bool:
+    return np.isfinite(d) and d > 0 and d <= max_depth and d > min_depth
+
+
+@numba.njit(cache=True, nogil=True)
+def _jumps(d: np.float32, e: np.float32, ratio: np.float32) -> bool:
+    return abs(d - e) > ratio * min(d, e)
+
+
+@numba.njit(cache=True, nogil=True)
+def depth_to_points(
+    depth: np.ndarray,
+    rays: np.ndarray,
+    origins: np.ndarray,
+    min_depth: float,
+    max_depth: float,
+    edge_jump: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points ``origin + z * ray`` of the pixels with a return, NaN rows elsewhere: the
+    torch :func:`~lerobot_pointflowmatch.geometry.pointcloud.depth_to_points` in one pass. The
+    same returns exactly; the same points to float32 rounding (torch's ``addcmul`` rounds once
+    where the CPU has fused multiply-add, as this does).
+
+    A pixel has a return when its depth z is finite, > 0, > ``min_depth`` and <= ``max_depth``
+    (pass -inf / inf for no bound); with ``edge_jump`` > 0 (0: off) it is dropped too where a
+    4-neighbour with a return differs from it by more than ``edge_jump`` times the nearer depth.
+
+    Args:
+        depth: (B, V, H, W) float32 metres. rays: (B' , V, H, W, 3) float32 world rays of unit
+            depth, B' 1 or B. origins: (B', V, 3) float32 camera centres.
+    Returns:
+        points (B, V*H*W, 3) float32 and valid (B, V*H*W).
+    """
+    b_size, v_size, h, w = depth.shape
+    lo, hi, ratio = np.float32(min_depth), np.float32(max_depth), np.float32(edge_jump)
+    points = np.empty((b_size, v_size * h * w, 3), dtype=np.float32)
+    valid = np.empty((b_size, v_size * h * w), dtype=np.bool_)
+    for b in range(b_size):
+        rb = b if rays.shape[0] > 1 else 0
+        for v in range(v_size):
+            for r in range(h):
+                for col in range(w):
+                    i = (v * h + r) * w + col
+                    d = depth[b, v, r, col]
+                    ok = _has_return(d, lo, hi)
+                    if ok and ratio > 0:
+                        for dr, dc in ((0, -1), (0, 1), (-1, 0), (1, 0)):
+                            rr, cc = r + dr, col + dc
+                            if 0 <= rr < h and 0 <= cc < w:
+                                e = depth[b, v, rr, cc]
+                                if _has_return(e, lo, hi) and _jumps(d, e, ratio):
+                                    ok = False
+                                    break
+                    valid[b, i] = ok
+                    for k in range(3):  # in float64, rounded once: the fused multiply-add of addcmul
+                        fused = np.float64(origins[rb, v, k]) + np.float64(d) * np.float64(
+                            rays[rb, v, r, col, k]
+                        )
+                        points[b, i, k] = np.float32(fused) if ok else np.nan
+    return points, valid

@@ -72,6 +72,19 @@ def depth_to_points(
             raise ValueError(
                 f"{name} has {matrix.shape[0]} batch entries for {b} depth images: give 1 or {b}."
             )
+    if edge_jump is not None and edge_jump <= 0:
+        raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {edge_jump}.")
+    if _compiled_depth_on_cpu(depth):
+        from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
+
+        rays, origins = _camera_rays(intrinsics, cam_to_world, b, h, w, depth)
+        points, valid = cpu_kernels.depth_to_points(
+            *(np.ascontiguousarray(t.numpy()) for t in (depth, rays, origins)),
+            -np.inf if min_depth is None else min_depth,
+            np.inf if max_depth is None else max_depth,
+            edge_jump or 0.0,
+        )
+        return torch.from_numpy(points), torch.from_numpy(valid)
     valid = torch.isfinite(depth) & (depth > 0)
     if max_depth is not None:
         valid &= depth <= max_depth
@@ -149,13 +162,33 @@ def _camera_rays(
     return rays, cam_to_world[..., :3, 3]
 
 
+def _compiled_depth_on_cpu(depth: Tensor) -> bool:
+    """Whether ``cpu_kernels.depth_to_points`` takes these depth images: float32 on the CPU."""
+    return depth.device.type == "cpu" and depth.dtype == torch.float32 and not depth.requires_grad
+
+
+def _compiled_on_cpu(points: Tensor) -> bool:
+    """Whether ``cpu_kernels`` takes this (B, N, C) cloud: on the CPU, float32 / float64, no
+    autograd."""
+    return (
+        points.device.type == "cpu"
+        and points.dim() == 3
+        and points.dtype in (torch.float32, torch.float64)
+        and not points.requires_grad
+    )
+
+
 def finite_points(points: Tensor) -> Tensor:
     """(B, N) True where a point's xyz are all finite.
 
     Tests the sum of the coordinates (finite values cannot add up to inf at coordinate
     scales): one pass instead of a reduction over a dimension of size 3, which torch does
-    slowly on the CPU.
+    slowly on the CPU, where a compiled loop makes it (for float32 / float64 (B, N, C) clouds).
     """
+    if _compiled_on_cpu(points):
+        from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
+
+        return torch.from_numpy(cpu_kernels.finite_rows(np.ascontiguousarray(points.numpy())))
     return torch.isfinite(points[..., 0] + points[..., 1] + points[..., 2])
 
 
@@ -379,6 +412,15 @@ def sample_points(
     if num_points < 1:
         raise ValueError(f"num_points must be >= 1, got {num_points}.")
     check_not_empty(valid, "cropping/downsampling (before sampling)")
+    if mode != "fps" and _compiled_on_cpu(points):
+        from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
+
+        # The same keys as below, from the same generator: the same subset.
+        keys = torch.rand(valid.shape, generator=generator, device=generator.device if generator else "cpu")
+        out, _ = cpu_kernels.sample_by_keys(
+            *(np.ascontiguousarray(t.numpy()) for t in (points, valid, keys.cpu())), num_points
+        )
+        return torch.from_numpy(out)
     if mode == "fps":
         order = _farthest_point_order(points[..., :3], valid, num_points)
         count = valid.sum(dim=-1).clamp(max=num_points)

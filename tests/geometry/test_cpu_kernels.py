@@ -123,3 +123,58 @@ def test_the_steps_give_on_the_cpu_what_their_torch_code_gives(monkeypatch):
     for step in steps:
         eager = step.observation({step.key: eager})[step.key]
     assert compiled.shape[:2] == (2, 3) and same(compiled, eager)
+
+
+@pytest.mark.parametrize("num_points", [40, 100])  # fewer than every cloud has, more than one
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_random_sampling_on_the_cpu_takes_the_subset_the_torch_code_takes(monkeypatch, num_points, dtype):
+    cloud = reference_crop(scene(4, 2500, 6, dtype))
+    cloud[0, 50:] = float("nan")
+    valid = pc.finite_points(cloud)
+    assert valid.sum(-1).min() == 50 and valid.sum(-1).max() > 100
+    compiled = pc.sample_points(cloud, valid, num_points, "seeded", torch.Generator().manual_seed(3))
+    monkeypatch.setattr(pc, "_compiled_on_cpu", lambda points: False)
+    eager = pc.sample_points(cloud, valid, num_points, "seeded", torch.Generator().manual_seed(3))
+    assert same(compiled, eager)
+    torch.manual_seed(5)
+    eager_global = pc.sample_points(cloud, valid, num_points)  # torch's global generator alike
+    monkeypatch.undo()
+    torch.manual_seed(5)
+    assert same(pc.sample_points(cloud, valid, num_points), eager_global)
+
+
+def test_finite_rows_on_the_cpu_are_the_torch_test():
+    cloud = scene(3, 1000, 6, torch.float64)
+    cloud[1, 7, 2] = float("-inf")
+    row = int(torch.isfinite(cloud[2, :, 0]).nonzero()[0])
+    cloud[2, row, 3] = float("nan")  # a colour channel does not make a row missing
+    expected = torch.isfinite(cloud[..., 0] + cloud[..., 1] + cloud[..., 2])
+    assert torch.equal(pc.finite_points(cloud), expected) and bool(expected[2, row]) and not expected[1, 7]
+
+
+@pytest.mark.parametrize("edge_jump", [None, 0.03])
+@pytest.mark.parametrize("per_image_cameras", [False, True])
+def test_depth_to_points_on_the_cpu_is_the_torch_back_projection(monkeypatch, edge_jump, per_image_cameras):
+    g = torch.Generator().manual_seed(1)
+    b, v, h, w = 3, 2, 24, 32
+    depth = torch.rand(b, v, h, w, generator=g) * 1.5 + 0.2
+    depth[:, :, :, 20:] += 0.5  # a depth edge
+    depth[0, 0, :4] = 0.0  # no return
+    depth[1, 1, 5, 5] = float("nan")
+    depth[2, 0, 6, 6] = 0.005  # nearer than min_depth
+    depth[2, 1, 7, 7] = 3.0  # beyond max_depth
+    intrinsics = torch.tensor([[30.0, 0, 16], [0, 30.0, 12], [0, 0, 1]]).expand(v, 3, 3)
+    pose = torch.eye(4).repeat(v, 1, 1)
+    pose[:, :3, 3] = torch.tensor([[0.1, -0.2, 1.3], [0.5, 0.4, 1.1]])
+    pose[1, :3, :3] = torch.tensor([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    if per_image_cameras:  # a moving camera: a pose per image
+        pose = pose.expand(b, v, 4, 4).clone()
+        pose[1, :, :3, 3] += 0.05
+    args = (depth, intrinsics, pose, 2.0, 0.011, edge_jump)
+    compiled = pc.depth_to_points(*args)
+    monkeypatch.setattr(pc, "_compiled_depth_on_cpu", lambda depth: False)
+    eager = pc.depth_to_points(*args)
+    assert torch.equal(compiled[1], eager[1]) and 0 < int(eager[1].sum()) < eager[1].numel()
+    assert bool(compiled[0][~compiled[1]].isnan().all())
+    # The same points to float32 rounding: torch's addcmul fuses the multiply-add or not by CPU.
+    torch.testing.assert_close(compiled[0][compiled[1]], eager[0][eager[1]], rtol=2e-7, atol=1e-7)
