@@ -106,6 +106,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--outlier-neighbors", type=int, default=0, help="--policy.cloud.outlier_neighbors (default 0: off)"
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=2,
+        help="OMP_NUM_THREADS of every CLI (1 beside another CPU-bound job: two threads sharing a core "
+        "with it wait on each other)",
+    )
     parser.add_argument("--skip-eval", action="store_true", help="no lerobot-eval beside the rollout")
     parser.add_argument(
         "--demos-from",
@@ -123,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
     if run.exists() and any(run.iterdir()):
         sys.exit(f"{run} is not empty; pass a new --output-dir (nothing is overwritten).")
     run.mkdir(parents=True, exist_ok=True)
-    env = cli.cli_env(2)
+    env = cli.cli_env(args.threads)
     timings: dict[str, float] = {}
 
     def timed(name: str, command: list[str], show=cli.eval_progress) -> None:
@@ -202,6 +209,7 @@ def main(argv: list[str] | None = None) -> None:
         "num_points": args.points,
         "edge_jump": args.edge_jump,
         "outlier_neighbors": args.outlier_neighbors,
+        "threads": args.threads,
         "train_seed": args.seed,
         "rollout_seeds": [min(seeds), max(seeds)] if seeds else None,
         "rows": [{"what": what, **numbers} for what, numbers in rows],
