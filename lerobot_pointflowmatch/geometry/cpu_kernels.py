@@ -1,10 +1,11 @@
 """Compiled per-point loops (numba) for the point-cloud steps on the CPU.
 
 Eager torch makes one pass over memory per operation: a crop is a dozen passes over every
-point, a voxel grid a sort. Here each is one loop over the points, cloud by cloud, that gives
-exactly what the torch reference in :mod:`~lerobot_pointflowmatch.geometry.pointcloud` gives
-(same rows, same order, same float arithmetic in the same order); ``tests/geometry`` holds
-them equal. The torch code stays for other devices.
+point, a voxel grid a sort. Here each is one loop over the points (or pixels), cloud by cloud,
+that gives what the torch code in :mod:`~lerobot_pointflowmatch.geometry.pointcloud` gives: the
+same rows in the same order, the same float arithmetic in the same order (the back-projection:
+to float32 rounding, see :func:`depth_to_points`); ``tests/geometry/test_cpu_kernels.py`` holds
+them equal. The torch code stays for other devices and dtypes.
 
 Clouds are NaN-padded C-ordered arrays, (B, N, C) float32 or float64, C >= 3: a row is a point
 when the sum of its xyz is finite, as
