@@ -9,8 +9,8 @@ work: crop to the task's workspace, voxel downsampling (``--voxel``), with ``--o
 statistical outlier removal (k neighbours, 2 standard deviations), random sampling to
 ``--points``. Ours runs the registered steps (``pointflowmatch_pointcloud_crop``,
 ``_voxel_downsample``, ``_pointcloud_sample``) on one frame and on a batch of ``--batch``
-frames at once, on ``--device`` (on the CPU the crop and the voxel grid run their compiled
-loops, ``geometry/cpu_kernels.py``); open3d (CPU only) runs its ``crop``,
+frames at once, on ``--device`` (on the CPU the crop, the voxel grid and the sampling run
+their compiled loops, ``geometry/cpu_kernels.py``); open3d (CPU only) runs its ``crop``,
 ``voxel_down_sample`` and an exact-count random choice per cloud, as it processes one cloud
 at a time, converting each float32 cloud to the float64 it stores. Times are medians over
 ``--repeats``, one table per ``--threads`` count (torch's threads; open3d's crop and voxel grid

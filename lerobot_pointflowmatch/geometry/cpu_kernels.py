@@ -43,6 +43,17 @@ def finite_rows(cloud: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def _inside(cloud: np.ndarray, b: int, i: int, low: np.ndarray, high: np.ndarray) -> bool:
+    x, y, z = cloud[b, i, 0], cloud[b, i, 1], cloud[b, i, 2]
+    return (
+        np.isfinite(x + y + z)
+        and low[0] <= x <= high[0]
+        and low[1] <= y <= high[1]
+        and low[2] <= z <= high[2]
+    )
+
+
+@numba.njit(cache=True, nogil=True)
 def crop(cloud: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The points with ``low <= xyz <= high``, moved to the front of each cloud in their order.
 
@@ -59,13 +70,7 @@ def crop(cloud: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarr
     for b in range(b_size):
         kept = 0
         for i in range(n):
-            x, y, z = cloud[b, i, 0], cloud[b, i, 1], cloud[b, i, 2]
-            if (
-                np.isfinite(x + y + z)
-                and low[0] <= x <= high[0]
-                and low[1] <= y <= high[1]
-                and low[2] <= z <= high[2]
-            ):
+            if _inside(cloud, b, i, low, high):
                 for k in range(c):
                     out[b, kept, k] = cloud[b, i, k]
                 kept += 1
@@ -74,13 +79,7 @@ def crop(cloud: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarr
     if m == n:  # a cloud kept every point: nothing moves, the dropped rows become NaN in place
         for b in range(b_size):
             for i in range(n):
-                x, y, z = cloud[b, i, 0], cloud[b, i, 1], cloud[b, i, 2]
-                inside = (
-                    np.isfinite(x + y + z)
-                    and low[0] <= x <= high[0]
-                    and low[1] <= y <= high[1]
-                    and low[2] <= z <= high[2]
-                )
+                inside = _inside(cloud, b, i, low, high)
                 for k in range(c):
                     out[b, i, k] = cloud[b, i, k] if inside else np.nan
         return out, counts
@@ -210,9 +209,7 @@ def voxel_downsample(
 
 
 @numba.njit(cache=True, nogil=True)
-def sample_by_keys(
-    cloud: np.ndarray, valid: np.ndarray, keys: np.ndarray, num_points: int
-) -> tuple[np.ndarray, np.ndarray]:
+def sample_by_keys(cloud: np.ndarray, valid: np.ndarray, keys: np.ndarray, num_points: int) -> np.ndarray:
     """``num_points`` rows per cloud: its valid rows in the order of their ``keys``, smallest
     first, repeated cyclically when it has fewer; from uniform keys, the random subset that
     :func:`~lerobot_pointflowmatch.geometry.pointcloud.sample_points` takes.
@@ -220,11 +217,10 @@ def sample_by_keys(
     Args:
         cloud: (B, N, C). valid: (B, N) bool. keys: (B, N), one per row. num_points: >= 1.
     Returns:
-        (B, num_points, C) (a cloud without valid rows gets NaN rows) and the valid counts (B,).
+        (B, num_points, C); a cloud without valid rows gets NaN rows.
     """
     b_size, n, c = cloud.shape
     out = np.full((b_size, num_points, c), np.nan, dtype=cloud.dtype)
-    counts = np.zeros(b_size, dtype=np.int64)
     rows = np.empty(n, dtype=np.int64)
     row_keys = np.empty(n, dtype=keys.dtype)
     for b in range(b_size):
@@ -233,7 +229,6 @@ def sample_by_keys(
             if valid[b, i]:
                 rows[count], row_keys[count] = i, keys[b, i]
                 count += 1
-        counts[b] = count
         if count == 0:
             continue
         take = min(count, num_points)
@@ -250,7 +245,7 @@ def sample_by_keys(
             source = rows[order[r % take]]
             for k in range(c):
                 out[b, r, k] = cloud[b, source, k]
-    return out, counts
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

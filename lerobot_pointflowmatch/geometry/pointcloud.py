@@ -72,8 +72,8 @@ def depth_to_points(
             raise ValueError(
                 f"{name} has {matrix.shape[0]} batch entries for {b} depth images: give 1 or {b}."
             )
-    if edge_jump is not None and edge_jump <= 0:
-        raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {edge_jump}.")
+    if edge_jump is not None:
+        _check_edge_jump(edge_jump)
     if _compiled_depth_on_cpu(depth):
         from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
 
@@ -116,8 +116,7 @@ def depth_edges(depth: Tensor, ratio: float) -> Tensor:
     Returns:
         (..., H, W) bool.
     """
-    if ratio <= 0:
-        raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {ratio}.")
+    _check_edge_jump(ratio)
     edges = torch.zeros(depth.shape, dtype=torch.bool, device=depth.device)
     for dim in (-1, -2):
         n = depth.shape[dim]
@@ -128,6 +127,11 @@ def depth_edges(depth: Tensor, ratio: float) -> Tensor:
         edges.narrow(dim, 0, n - 1).logical_or_(jump)
         edges.narrow(dim, 1, n - 1).logical_or_(jump)
     return edges
+
+
+def _check_edge_jump(ratio: float) -> None:
+    if ratio <= 0:
+        raise ValueError(f"edge_jump must be > 0 (a fraction of the depth), got {ratio}.")
 
 
 def same_for_every_image(matrix: Tensor) -> bool:
@@ -167,9 +171,9 @@ def _compiled_depth_on_cpu(depth: Tensor) -> bool:
     return depth.device.type == "cpu" and depth.dtype == torch.float32 and not depth.requires_grad
 
 
-def _compiled_on_cpu(points: Tensor) -> bool:
+def compiled_on_cpu(points: Tensor) -> bool:
     """Whether ``cpu_kernels`` takes this (B, N, C) cloud: on the CPU, float32 / float64, no
-    autograd."""
+    autograd; other clouds (GPU, float16, bfloat16) run the torch code."""
     return (
         points.device.type == "cpu"
         and points.dim() == 3
@@ -185,7 +189,7 @@ def finite_points(points: Tensor) -> Tensor:
     scales): one pass instead of a reduction over a dimension of size 3, which torch does
     slowly on the CPU, where a compiled loop makes it (for float32 / float64 (B, N, C) clouds).
     """
-    if _compiled_on_cpu(points):
+    if compiled_on_cpu(points):
         from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
 
         return torch.from_numpy(cpu_kernels.finite_rows(np.ascontiguousarray(points.numpy())))
@@ -412,12 +416,12 @@ def sample_points(
     if num_points < 1:
         raise ValueError(f"num_points must be >= 1, got {num_points}.")
     check_not_empty(valid, "cropping/downsampling (before sampling)")
-    if mode != "fps" and _compiled_on_cpu(points):
+    if mode != "fps" and compiled_on_cpu(points):
         from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
 
         # The same keys as below, from the same generator: the same subset.
         keys = torch.rand(valid.shape, generator=generator, device=generator.device if generator else "cpu")
-        out, _ = cpu_kernels.sample_by_keys(
+        out = cpu_kernels.sample_by_keys(
             *(np.ascontiguousarray(t.numpy()) for t in (points, valid, keys.cpu())), num_points
         )
         return torch.from_numpy(out)

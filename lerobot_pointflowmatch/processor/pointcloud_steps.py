@@ -101,8 +101,6 @@ def _as_matrix(value: Any, size: int, what: str) -> Tensor:
 # On the CPU the batch is processed a few clouds at a time: each elementwise pass then
 # stays in cache, which measured about 1.5x faster per batch than one pass over all of it.
 CPU_CHUNK_POINTS = 2**17
-# The dtypes the compiled CPU kernels take; others (float16, bfloat16) run the torch code.
-CPU_KERNEL_DTYPES = (torch.float32, torch.float64)
 
 
 class _CloudStep(ObservationProcessorStep):
@@ -129,7 +127,7 @@ class _CloudStep(ObservationProcessorStep):
         cloud = _get_cloud(observation, self.key, self.step_name)
         lead = tuple(cloud.shape[:-2])
         flat = cloud.reshape(-1, *cloud.shape[-2:])
-        if flat.device.type == "cpu" and flat.dtype in CPU_KERNEL_DTYPES and not flat.requires_grad:
+        if pc.compiled_on_cpu(flat):
             compiled = self.process_cpu(np.ascontiguousarray(flat.numpy()))  # one layout to compile
             if compiled is not None:
                 out, counts = compiled

@@ -133,7 +133,7 @@ def test_random_sampling_on_the_cpu_takes_the_subset_the_torch_code_takes(monkey
     valid = pc.finite_points(cloud)
     assert valid.sum(-1).min() == 50 and valid.sum(-1).max() > 100
     compiled = pc.sample_points(cloud, valid, num_points, "seeded", torch.Generator().manual_seed(3))
-    monkeypatch.setattr(pc, "_compiled_on_cpu", lambda points: False)
+    monkeypatch.setattr(pc, "compiled_on_cpu", lambda points: False)
     eager = pc.sample_points(cloud, valid, num_points, "seeded", torch.Generator().manual_seed(3))
     assert same(compiled, eager)
     torch.manual_seed(5)
