@@ -1,5 +1,5 @@
 """Milliseconds per LeRobotDataset sample with PointFlowMatch's chunk queries, LeRobot's own
-query against PFM_FAST_DATASET's per-column tensor views (lerobot_pointflowmatch/data/column_queries.py).
+read against PFM_FAST_DATASET's tensor columns (lerobot_pointflowmatch/data/column_queries.py).
 
     python benchmarks/bench_dataset.py [--task open_drawer] [--episodes 5] [--points 256 1024]
 
@@ -70,24 +70,30 @@ def main() -> None:
                 repo_id = f"local/pfm_{args.task}"
                 # What lerobot-train asks the dataset for with this policy config.
                 deltas = resolve_delta_timestamps(config, LeRobotDatasetMetadata(repo_id, root=root))
-                dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)
-                step = max(1, len(dataset) // args.samples)
-                picks = list(range(0, len(dataset), step))[: args.samples]
+                # The plugin's read applies to tables loaded while it is on: one dataset per mode.
+                dataset = {"lerobot": LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)}
+                column_queries.enable_column_queries()
+                dataset["columns"] = LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)
+                column_queries.disable_column_queries()
+                step = max(1, len(dataset["lerobot"]) // args.samples)
+                picks = list(range(0, len(dataset["lerobot"]), step))[: args.samples]
                 times = {"lerobot": [], "columns": []}
                 for _ in range(args.repeats):
                     for mode in times:
                         if mode == "columns":
                             column_queries.enable_column_queries()
-                        times[mode].append(ms_per_sample(dataset, picks))
+                        times[mode].append(ms_per_sample(dataset[mode], picks))
                         column_queries.disable_column_queries()
                 lerobot_ms, columns_ms = (statistics.median(times[m]) for m in ("lerobot", "columns"))
                 rows.append((points, "front 96 px" if images else "none", lerobot_ms, columns_ms))
 
-    owner, method, _ = compat.slow_chunk_query()
+    reads = compat.dataset_reads()
+    patched = ", ".join(
+        f"{reads.owner.__name__}.{name}" for name in (reads.loader, reads.chunk_query) if name
+    )
     print(
-        f"\nLeRobotDataset samples, lerobot {compat.LEROBOT_VERSION} ({column_queries.ENV_VAR} replaces "
-        f"{owner.__name__}.{method}), {args.task}, horizon {config.horizon}, one thread, "
-        f"median of {args.repeats}"
+        f"\nLeRobotDataset samples, lerobot {compat.LEROBOT_VERSION} ({column_queries.ENV_VAR} wraps "
+        f"{patched}), {args.task}, horizon {config.horizon}, one thread, median of {args.repeats}"
     )
     print(f"| points | images | LeRobot's query (ms) | {column_queries.ENV_VAR}=1 (ms) | speed-up |")
     print("|---:|---|---:|---:|---:|")

@@ -11,9 +11,9 @@ of checking versions itself:
 - :func:`train_cli_flags`: lerobot-train's flags for periodic evaluation and for turning
   experiment tracking off (``--eval_freq`` / ``--wandb.*`` on 0.4.4, ``--env_eval_freq`` and
   ``--wandb.*`` on 0.6, ``--env_eval_freq`` and ``--trackio.*`` on 0.7);
-- :func:`slow_chunk_query`: the method of LeRobot's dataset that ``PFM_FAST_DATASET`` replaces:
-  the multi-frame query, which fetches whole rows (0.4.4 and 0.6.x), or 0.7's single-column
-  view, whose numeric columns go through Python lists;
+- :func:`dataset_reads`: the methods of LeRobot's dataset that ``PFM_FAST_DATASET`` wraps or
+  replaces: the table's loader (every line) and the multi-frame query, which fetches whole rows
+  on 0.4.4 and 0.6.x (0.7 reads single columns itself);
 - :func:`gym_sim_settings`: the simulator description 0.7's ``make_env`` builds envs from;
 - :func:`chunk_policy_spec`: 0.7's contract with callers of ``predict_action_chunk`` alone
   (its policy server, remote and RTC inference), which earlier lines do not have;
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import lerobot
 from packaging.version import Version
@@ -68,18 +68,27 @@ def train_cli_flags(eval_freq: int | None = None) -> list[str]:
     return [tracking, f"{freq}={eval_freq}"]
 
 
-def slow_chunk_query() -> tuple[type, str, str]:
-    """(class, method, attribute holding the dataset metadata) of LeRobot's dataset that
-    ``PFM_FAST_DATASET`` replaces (:mod:`lerobot_pointflowmatch.data.column_queries`): the
-    multi-frame query ``_query_hf_dataset``, which reads whole rows for a column query (LeRobot
-    #2895) on 0.4.4 and 0.6, or 0.7's cached single-column view ``_column_view``."""
+class DatasetReads(NamedTuple):
+    """Where LeRobot's dataset reads its table (:func:`dataset_reads`)."""
+
+    owner: type  # the class holding the table as ``hf_dataset``
+    loader: str  # its method that loads the table and sets LeRobot's transform on it
+    chunk_query: str | None  # its multi-frame query when that fetches whole rows, else None
+    meta: str  # its attribute holding the dataset's metadata
+
+
+def dataset_reads() -> DatasetReads:
+    """The methods of LeRobot's dataset that ``PFM_FAST_DATASET`` wraps or replaces
+    (:mod:`lerobot_pointflowmatch.data.column_queries`): 0.4.4's ``LeRobotDataset``, 0.6's and
+    0.7's ``DatasetReader``; the whole-row multi-frame query (LeRobot #2895) on 0.4.4 and 0.6."""
     if LINE == "0.4":
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        return LeRobotDataset, "_query_hf_dataset", "meta"
+        return DatasetReads(LeRobotDataset, "load_hf_dataset", "_query_hf_dataset", "meta")
     from lerobot.datasets.dataset_reader import DatasetReader
 
-    return DatasetReader, ("_query_hf_dataset" if LINE == "0.6" else "_column_view"), "_meta"
+    query = "_query_hf_dataset" if LINE == "0.6" else None
+    return DatasetReads(DatasetReader, "_load_hf_dataset", query, "_meta")
 
 
 def gym_sim_settings(
