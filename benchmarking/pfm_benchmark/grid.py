@@ -57,7 +57,8 @@ POLL_SECONDS = {"submitit-local": 0.5, "slurm": 15.0}
 @dataclass(frozen=True)
 class GridJob:
     """One job of the grid: a task's demos (``seed`` and ``method`` None) or one sub-run, which
-    waits for its task's demos job unless ``needs_demos`` is False (``--trainings-from``)."""
+    waits for its task's demos job unless ``needs_demos`` is False (``--trainings-from``, or demos
+    a resumed run has recorded)."""
 
     task: str
     seed: int | None = None
@@ -96,8 +97,9 @@ def build_grid(settings: Settings, run_dir: Path, record: RunRecord) -> list[Gri
 
     A sub-run the record holds complete gets no job (it would only say so), and a task with no
     sub-run left gets no demos job: as in the in-process launcher, nothing records demos that no
-    sub-run needs. With ``--trainings-from`` there is nothing to record: the sub-runs read that
-    run's demos, and depend on nothing."""
+    sub-run needs. Nor do demos already recorded (a resumed run): their sub-runs wait for nothing.
+    With ``--trainings-from`` there is nothing to record: the sub-runs read that run's demos, and
+    depend on nothing."""
     left = [
         GridJob(task, seed, method)
         for task, seed, method in sub_runs(settings)
@@ -106,7 +108,11 @@ def build_grid(settings: Settings, run_dir: Path, record: RunRecord) -> list[Gri
     if settings.trainings_dir is not None:
         return [dataclasses.replace(job, needs_demos=False) for job in left]
     tasks = list(dict.fromkeys(job.task for job in left))
-    return [*(GridJob(task) for task in tasks), *left]
+    to_record = [task for task in tasks if not Demos(settings, run_dir, task, record, Outcome()).recorded()]
+    return [
+        *(GridJob(task) for task in to_record),
+        *(job if job.task in to_record else dataclasses.replace(job, needs_demos=False) for job in left),
+    ]
 
 
 # ----------------------------------------------------------------------------- what a job runs

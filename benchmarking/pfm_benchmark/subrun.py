@@ -302,6 +302,15 @@ class Demos:
         )
         self.data_dir = rundir.demos_dir(settings.trainings_dir or run_dir, task)
 
+    def recorded(self) -> bool:
+        """Whether the demos are finished in this run directory and noted in its record: then
+        :meth:`ready` only says so (a grid needs no job for it)."""
+        return (
+            self.settings.trainings_dir is None
+            and rundir.recording_finished(self.data_dir)
+            and self.task in self.record.data["demos"]
+        )
+
     def ready(self) -> tuple[Path, dict] | None:
         """(the demos' folder, how their clouds were made); None: not there, or pfm-record failed."""
         if self.settings.trainings_dir is not None:  # never record there

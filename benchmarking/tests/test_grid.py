@@ -64,6 +64,24 @@ def test_sub_runs_the_record_holds_complete_get_no_job_nor_do_their_demos(tmp_pa
     assert len(grid.build_grid(swept, tmp_path, record)) == 4
 
 
+def test_demos_a_resumed_run_recorded_get_no_job_and_their_sub_runs_wait_for_nothing(tmp_path):
+    settings = settings_of("--budget", "ci", "--tasks", *TASKS, "--methods", "pfm_cfm")
+    record = records.RunRecord(tmp_path)
+    meta = rundir.demos_dir(tmp_path, "close_door") / "meta"
+    (meta / "episodes").mkdir(parents=True)
+    (meta / "info.json").write_text("{}")
+    assert len(grid.build_grid(settings, tmp_path, record)) == 4  # not finalized, not in the record
+    (meta / "episodes" / "file-000.parquet").write_bytes(b"")  # what LeRobot writes on finalizing
+    assert len(grid.build_grid(settings, tmp_path, record)) == 4  # finished, not yet in the record
+    record.put_demos("close_door", {"command": "pfm-record ...", "seconds": 1.0, "commit": "x"})
+    jobs = grid.build_grid(settings, tmp_path, record)
+    assert [(job.key, job.depends_on) for job in jobs] == [
+        ("open_box/data", None),
+        ("close_door/pfm_cfm/seed0", None),
+        ("open_box/pfm_cfm/seed0", "open_box/data"),
+    ]
+
+
 def test_trainings_from_records_nothing_so_its_sub_runs_wait_for_nothing(tmp_path):
     settings = settings_of(
         "--budget", "ci", "--methods", "pfm_cfm", "--trainings-from", str(tmp_path / "other")
