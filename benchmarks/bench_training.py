@@ -14,8 +14,9 @@ Rows (``--rows``):
   ``--ema``), on a Panda ``open_drawer`` dataset of 256-point clouds.
 - ``pfm_metaworld``: ``--config_path configs/metaworld.json`` (the Meta-World preset) on the same
   task recorded with 512-point clouds (Meta-World's size; the state and action are the Panda's).
-- ``pfm_cpu_fast``, ``pfm_metaworld_fast``: the same with ``PFM_FAST_DATASET=1``, as
-  ``pfm-quickstart`` and ``pfm-benchmark`` run lerobot-train (the other rows run without it).
+- ``pfm_cpu_lerobot_reads``, ``pfm_metaworld_lerobot_reads``: the same with
+  ``PFM_FAST_DATASET=0``, LeRobotDataset reading its table as LeRobot does (the other rows run
+  with the variable unset: a PointFlowMatch config turns the plugin's tensor-column reads on).
 - ``diffusion_image``: LeRobot's ``diffusion`` on the 96 px ``front`` image of the same scenes
   (the benchmark's image baseline, the ``cpu_long`` budget's flags: random-weight ResNet-18 with
   group norm, U-Net widths 32, 64, 128, 84 px crop), at the CPU preset's batch and workers.
@@ -46,12 +47,12 @@ REPO = Path(__file__).resolve().parents[1]
 TASK = "open_drawer"
 PARTS = ("data", "prep", "forward", "backward", "optim")
 DATA_SHARE_TARGET = 0.10  # the bound on data loading's share of a step
-FAST_DATASET = "PFM_FAST_DATASET"  # the plugin's faster chunk queries (docs/training.md)
+FAST_DATASET = "PFM_FAST_DATASET"  # the plugin's faster dataset reads (docs/training.md)
 DATASETS = {  # the dataset each row reads
     "pfm_cpu": "cloud256",
-    "pfm_cpu_fast": "cloud256",
+    "pfm_cpu_lerobot_reads": "cloud256",
     "pfm_metaworld": "cloud512",
-    "pfm_metaworld_fast": "cloud512",
+    "pfm_metaworld_lerobot_reads": "cloud512",
     "diffusion_image": "image",
 }
 
@@ -107,10 +108,10 @@ def rows(data: dict[str, Path]) -> dict[str, dict]:
             "batch": cpu["batch_size"],
         },
     }
-    for name in ("pfm_cpu", "pfm_metaworld"):  # as pfm-quickstart and pfm-benchmark run them
-        table[f"{name}_fast"] = table[name] | {
-            "what": table[name]["what"] + f", {FAST_DATASET}=1",
-            "env": {FAST_DATASET: "1"},
+    for name in ("pfm_cpu", "pfm_metaworld"):  # LeRobot's own reads, beside the plugin's
+        table[f"{name}_lerobot_reads"] = table[name] | {
+            "what": table[name]["what"] + f", {FAST_DATASET}=0",
+            "env": {FAST_DATASET: "0"},
         }
     return table
 

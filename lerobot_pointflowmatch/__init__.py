@@ -5,8 +5,8 @@ steps with LeRobot, the ``panda_pointcloud`` and ``metaworld_pointcloud`` enviro
 and the gymnasium ids ``lerobot_pointflowmatch/Panda<Task>-v0`` and
 ``lerobot_pointflowmatch/MetaWorld-<task>-v3`` (MuJoCo and Meta-World load only when an env is
 made; Meta-World is the optional extra ``[metaworld]``). With
-``PFM_FAST_DATASET=1`` it also speeds up LeRobotDataset's multi-frame queries
-(:mod:`lerobot_pointflowmatch.data.column_queries`).
+``PFM_FAST_DATASET=1`` it also speeds up LeRobotDataset's reads for every policy
+(:mod:`lerobot_pointflowmatch.data.column_queries`; a PointFlowMatch config turns them on itself).
 """
 
 from lerobot_pointflowmatch import processor, robots, teleoperators  # noqa: F401  (registers them)
@@ -21,6 +21,6 @@ from lerobot_pointflowmatch.policy.processor_pointflowmatch import make_pointflo
 
 __version__ = "0.1.0"
 
-enable_from_environment()  # PFM_FAST_DATASET=1: faster LeRobotDataset chunk queries (column_queries.py)
+enable_from_environment()  # PFM_FAST_DATASET=1: faster LeRobotDataset reads (column_queries.py)
 
 __all__ = ["PointFlowMatchConfig", "PointFlowMatchPolicy", "make_pointflowmatch_pre_post_processors"]

@@ -18,12 +18,13 @@ work competes with the training threads for the cores. Two changes, same samples
   0.7 reads single columns itself). The replacement reads each key from a view of its column.
 
 Samples are identical, dtypes included (``tests/data/test_column_queries.py``);
-``benchmarks/bench_dataset.py`` times both side by side. It is applied only when asked
-(``PFM_FAST_DATASET=1`` in the environment when the plugin is imported, or
-:func:`enable_column_queries`), because it wraps methods of LeRobot's own class for every policy
-in the process: the ones :func:`lerobot_pointflowmatch.compat.dataset_reads` names. Tables loaded
-while it is on keep their format; the patch travels with a pickled dataset, so the DataLoader
-workers LeRobot 0.6+ spawns read the same way.
+``benchmarks/bench_dataset.py`` times both side by side. It wraps methods of LeRobot's own class
+(the ones :func:`lerobot_pointflowmatch.compat.dataset_reads` names), so it is applied only where
+PointFlowMatch is in play: when a PointFlowMatch config is made (:func:`enable_for_pointflowmatch`,
+before lerobot-train loads its dataset), unless ``PFM_FAST_DATASET=0``; for every policy in the
+process with ``PFM_FAST_DATASET=1`` (at plugin import); or by :func:`enable_column_queries`.
+Tables loaded while it is on keep their format; the patch travels with a pickled dataset, so the
+DataLoader workers LeRobot 0.6+ spawns read the same way.
 """
 
 from __future__ import annotations
@@ -202,11 +203,23 @@ def column_queries_enabled() -> bool:
     return _patched is not None
 
 
-def enable_from_environment() -> bool:
-    """:func:`enable_column_queries` when ``PFM_FAST_DATASET`` is 1/true/yes (at plugin import)."""
+def _setting() -> bool | None:
+    """``PFM_FAST_DATASET``: True (1/true/yes), False (0/false/no) or None (unset or empty)."""
     value = os.environ.get(ENV_VAR, "").strip().lower()
-    if value in ("", "0", "false", "no"):
-        return False
-    if value not in ("1", "true", "yes"):
+    if value == "":
+        return None
+    if value not in ("1", "true", "yes", "0", "false", "no"):
         raise ValueError(f"{ENV_VAR} must be 1 or 0 (true/false, yes/no), got {os.environ[ENV_VAR]!r}.")
-    return enable_column_queries()
+    return value in ("1", "true", "yes")
+
+
+def enable_from_environment() -> bool:
+    """:func:`enable_column_queries` for every policy when ``PFM_FAST_DATASET`` is 1/true/yes (at
+    plugin import)."""
+    return enable_column_queries() if _setting() else False
+
+
+def enable_for_pointflowmatch() -> bool:
+    """:func:`enable_column_queries` unless ``PFM_FAST_DATASET`` is 0/false/no: called when a
+    PointFlowMatch config is made, which lerobot-train does before it loads the dataset."""
+    return False if _setting() is False else enable_column_queries()

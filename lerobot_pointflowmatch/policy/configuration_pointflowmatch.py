@@ -11,6 +11,7 @@ from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_pointflowmatch.data.column_queries import enable_for_pointflowmatch
 from lerobot_pointflowmatch.errors import ConfigError
 from lerobot_pointflowmatch.flows import CFMConfig, ObjectiveConfig, objective_configs
 from lerobot_pointflowmatch.geometry.layout import ActionLayout, LayoutError, action_names
@@ -218,6 +219,9 @@ class PointFlowMatchConfig(PreTrainedConfig):
         problems.extend(self.cloud.problems())
         if problems:
             raise ConfigError.listing("PointFlowMatchConfig", problems)
+        # Training this policy reads its dataset with tensor columns (same samples, a fraction of
+        # the loader's CPU): made before lerobot-train loads the dataset; PFM_FAST_DATASET=0 opts out.
+        enable_for_pointflowmatch()
 
     @property
     def layout(self) -> ActionLayout:

@@ -30,6 +30,9 @@ def recorded(tmp_path_factory):
 
 @pytest.fixture
 def restore_lerobot():
+    """LeRobot's own reads during the test (an earlier test's PointFlowMatch config turned ours
+    on) and after it."""
+    column_queries.disable_column_queries()
     yield
     column_queries.disable_column_queries()
 
@@ -170,6 +173,17 @@ def test_switching_it_on_and_off(monkeypatch, restore_lerobot):
     column_queries.disable_column_queries()
     assert {name: getattr(reads.owner, name) for name in methods} == originals
     assert not column_queries.column_queries_enabled()
+
+
+def test_a_pointflowmatch_config_turns_it_on_unless_told_not_to(monkeypatch, restore_lerobot):
+    from lerobot_pointflowmatch import PointFlowMatchConfig
+
+    monkeypatch.setenv(column_queries.ENV_VAR, "0")
+    PointFlowMatchConfig()
+    assert not column_queries.column_queries_enabled()
+    monkeypatch.delenv(column_queries.ENV_VAR)
+    PointFlowMatchConfig()
+    assert column_queries.column_queries_enabled()
 
 
 # A spawned DataLoader worker (LeRobot 0.6+'s default start method): a fresh interpreter that
