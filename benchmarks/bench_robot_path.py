@@ -12,7 +12,8 @@ the same checkpoint under lerobot-eval on the same scenes.
    ``--episodes`` episodes, success read from the robot's outcome file;
 4. ``lerobot-eval --env.type=panda_pointcloud --env.depth_images=true`` on the same checkpoint and
    the same scenes (the rollout's robot seeds are lerobot-eval's episode seeds): the env passes
-   the same four depth images, always exact, and the policy's pre-processor makes the cloud.
+   the same four depth images, with the same depth noise (``--env.depth_noise``), and the
+   policy's pre-processor makes the cloud.
 
 Prints a table (success, 95 % Wilson interval) and writes ``result.json`` in the run folder::
 
@@ -88,6 +89,10 @@ def cloud_filter_flags(args: argparse.Namespace) -> list[str]:
     if args.outlier_neighbors:
         flags.append(f"--policy.cloud.outlier_neighbors={args.outlier_neighbors}")
     return flags
+
+
+def depth_label(level: str) -> str:
+    return "exact depth" if level == "none" else f"depth noise {level}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -185,6 +190,7 @@ def main(argv: list[str] | None = None) -> None:
             "eval",
             [cli.console_script("lerobot-eval"), f"--policy.path={checkpoint}", "--policy.device=cpu",
              "--env.type=panda_pointcloud", f"--env.task={args.task}", "--env.depth_images=true",
+             f"--env.depth_noise={args.depth_noise}",  # the depth the robot gave the rollout
              # LeRobot types the env's depth as tensors and refuses a policy reading depth images
              # unless a rename map is given (it then skips that check): an identity map.
              '--rename_map={"observation.images.overview": "observation.images.overview"}',
@@ -195,7 +201,10 @@ def main(argv: list[str] | None = None) -> None:
         n = int(overall["n_episodes"])
         k = round(overall["pc_success"] * n / 100)
         rows.append(
-            ("policy, lerobot-eval (exact depth)", {"episodes": n, "successes": k, "success_rate": k / n})
+            (
+                f"policy, lerobot-eval ({depth_label(args.depth_noise)})",
+                {"episodes": n, "successes": k, "success_rate": k / n},
+            )
         )
 
     seeds = [o.seed for o in read_outcomes(rollout_outcomes)]

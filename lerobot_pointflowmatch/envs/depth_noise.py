@@ -123,6 +123,9 @@ from statistics import NormalDist
 import numpy as np
 
 LEVELS = ("none", "low", "medium", "high")
+# The seed stream of an episode's depth noise, apart from its scene's: a generator seeded with
+# [episode seed, DEPTH_NOISE_STREAM] (the simulated robot and the Panda env alike).
+DEPTH_NOISE_STREAM = 0x5EED_DE97
 
 
 @dataclass(frozen=True)

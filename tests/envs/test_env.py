@@ -232,3 +232,13 @@ def test_depth_images_are_declared_on_lerobot_07_and_refused_before():
     assert config.features_map["images.overhead_depth"] == "observation.images.overhead_depth"
     assert config.gym_kwargs["depth_images"] is True
     assert "images.front_depth" not in PandaPointCloudEnvConfig().features
+
+
+def test_env_depth_noise_reaches_the_env_and_an_unknown_level_is_refused():
+    from lerobot_pointflowmatch.envs.panda.configs import PandaPointCloudEnvConfig
+
+    assert PandaPointCloudEnvConfig(depth_noise="low").gym_kwargs["depth_noise"] == "low"
+    with pytest.raises(
+        ConfigError, match=r"env.depth_noise='loud' is unknown; choose one of \['none', 'low'"
+    ):
+        PandaPointCloudEnvConfig(depth_noise="loud")

@@ -267,6 +267,33 @@ def test_the_envs_depth_images_are_the_robots(make_robot):
     env.close()
 
 
+def test_the_envs_depth_noise_is_the_robots(make_robot):
+    """``--env.depth_noise`` gives lerobot-eval the noisy depth the robot gives lerobot-rollout
+    under ``--robot.depth_noise``, draw for draw, for the same seed; other seeds, other noise."""
+    from lerobot_pointflowmatch.envs.panda.env import PandaPointCloudEnv
+
+    robot = make_robot(task="close_door", seed=5, cameras=cameras("front", "overhead"), depth_noise="medium")
+    robot.connect()
+    observed = robot.get_observation()
+
+    def env_depth(noise: str, seed: int) -> dict[str, np.ndarray]:
+        env = PandaPointCloudEnv(
+            "close_door", cameras=("front", "overhead"), camera_height=SIZE, camera_width=SIZE,
+            num_points=16, render_mode=None, depth_images=True, depth_noise=noise,
+        )  # fmt: skip
+        obs, _ = env.reset(seed=seed)
+        env.close()
+        return {camera: obs[f"images.{camera}_depth"][0] for camera in ("front", "overhead")}
+
+    noisy, exact, other = env_depth("medium", 5), env_depth("none", 5), env_depth("medium", 6)
+    for camera in ("front", "overhead"):
+        np.testing.assert_array_equal(noisy[camera], observed[f"{camera}_depth"][..., 0])
+        assert (noisy[camera] != exact[camera]).mean() > 0.5  # the noise reached the env's depth
+        assert not np.array_equal(noisy[camera], other[camera])
+    with pytest.raises(ValueError, match=r"Unknown depth noise level 'loud'.*'medium'"):
+        PandaPointCloudEnv("close_door", cameras=("front",), num_points=16, depth_noise="loud")
+
+
 # ---------------------------------------------------------------------- calibration
 
 

@@ -16,6 +16,7 @@ from lerobot.utils.constants import OBS_STR
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.depth_images import depth_image_key
+from lerobot_pointflowmatch.envs.depth_noise import LEVELS as DEPTH_NOISE_LEVELS
 from lerobot_pointflowmatch.envs.env_config import PointCloudEnvConfig
 from lerobot_pointflowmatch.envs.panda import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.panda.registration import gym_id
@@ -38,6 +39,11 @@ class PandaPointCloudEnvConfig(PointCloudEnvConfig):
     0.7 types them as tensors, not images, and then refuses the policy, whose depth inputs are
     images, unless the command has a ``--rename_map`` (which skips that check; an identity map
     such as ``'{"observation.images.overview": "observation.images.overview"}'`` does).
+
+    ``depth_noise``: the cloud cameras' depth with a RealSense-class noise model (``low``,
+    ``medium``, ``high``; :mod:`~lerobot_pointflowmatch.envs.depth_noise`), as
+    ``--robot.depth_noise`` gives the simulated robot's, so that ``lerobot-eval`` measures a
+    policy under the noise it was trained on; ``none`` (default): exact depth.
     """
 
     STATE_NAMES = EE_NAMES
@@ -51,12 +57,17 @@ class PandaPointCloudEnvConfig(PointCloudEnvConfig):
     cloud: CloudSettings = field(default_factory=CloudSettings)  # --env.cloud.<field>
     video_camera: str = VIDEO_CAMERA
     depth_images: bool = False
+    depth_noise: str = "none"
 
     def check(self) -> None:
         try:
             gym_id(self.task)
         except ValueError as error:  # an unknown task, naming the known ones
             raise ConfigError(str(error)) from error
+        if self.depth_noise not in DEPTH_NOISE_LEVELS:
+            raise ConfigError(
+                f"env.depth_noise={self.depth_noise!r} is unknown; choose one of {list(DEPTH_NOISE_LEVELS)}."
+            )
         if self.depth_images and compat.LINE != "0.7":
             raise ConfigError(
                 f"env.depth_images needs LeRobot 0.7 (this is {compat.LINE}), whose lerobot-eval passes an "
@@ -76,6 +87,7 @@ class PandaPointCloudEnvConfig(PointCloudEnvConfig):
             "episode_steps": self.episode_length,  # None: the task's default (see registration.py)
             "video_camera": self.video_camera,
             "depth_images": self.depth_images,
+            "depth_noise": self.depth_noise,
         }
 
     def __post_init__(self) -> None:

@@ -12,10 +12,15 @@ Observation (a dict):
   four known keys, ``--env.type=panda_pointcloud`` sets ``cloud_key="environment_state"``
   and the policy's point-cloud input step moves it back (see :mod:`lerobot_pointflowmatch.compat`);
 - with ``depth_images``: ``images.<camera>_depth`` per cloud camera, (1, H, W) uint16 z-depth in
-  millimetres (0: no return), the exact depth the cloud is made from, in the format of a
+  millimetres (0: no return), the depth the cloud is made from, in the format of a
   RealSense depth image as LeRobot 0.7's ``lerobot-eval`` passes it on
   (``observation.images.<camera>_depth``), so that a policy trained on a robot's depth
   recordings evaluates here;
+- ``depth_noise`` (``none``, the default, or a level of
+  :mod:`~lerobot_pointflowmatch.envs.depth_noise`): every cloud camera's depth as a RealSense
+  D4xx-class sensor returns it, for the cloud and the depth images alike, as the simulated robot
+  (``--robot.type=pfm_sim_panda --robot.depth_noise=...``) gives it, the same noise for the
+  same ``reset`` seed;
 - ``pixels`` (with ``image_cameras``, or ``video_in_observation``): {camera: (H, W, 3) uint8}.
   With ``video_in_observation`` the ``video_camera``'s frame comes first, since LeRobot 0.7
   makes its evaluation videos from the first RGB observation.
@@ -34,6 +39,7 @@ Reward: 1 on success, else 0. ``render()`` returns the ``video_camera``'s RGB fr
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -44,6 +50,7 @@ from gymnasium import spaces
 
 from lerobot_pointflowmatch.envs.cloud_settings import CloudSettings
 from lerobot_pointflowmatch.envs.depth_images import UINT16_MAX, depth_image_key, depth_millimetres
+from lerobot_pointflowmatch.envs.depth_noise import DEPTH_NOISE_STREAM, add_depth_noise, depth_noise_model
 from lerobot_pointflowmatch.envs.panda import VIDEO_CAMERA
 from lerobot_pointflowmatch.envs.panda.scene import SceneConfig
 from lerobot_pointflowmatch.envs.panda.sim import TaskSim
@@ -99,9 +106,11 @@ class PandaPointCloudEnv(gym.Env):
         video_in_observation: bool = False,
         video_episodes: int | None = None,
         depth_images: bool = False,
+        depth_noise: str = "none",
         **cloud_fields: Any,
     ):
         super().__init__()
+        depth_noise_model(depth_noise)  # an unknown level, naming the known ones
         cloud = CloudSettings.of(cloud)
         if cloud_fields:
             cloud = CloudSettings.from_dict(cloud.to_dict() | cloud_fields)
@@ -130,6 +139,8 @@ class PandaPointCloudEnv(gym.Env):
         num_points, use_color = cloud.num_points, cloud.use_color
         self.image_cameras = tuple(image_cameras)
         self.depth_images = depth_images
+        self.depth_noise = depth_noise
+        self._depth_rng = np.random.default_rng()  # reset() seeds it from the episode's seed
         self.render_mode = render_mode
         self.cloud_key = cloud_key
         self.video_camera, self.video_in_observation = video_camera, video_in_observation
@@ -191,6 +202,10 @@ class PandaPointCloudEnv(gym.Env):
         self._episodes += 1
         scene_seed = int(self.np_random.integers(2**31))
         self._torch_rng.manual_seed(int(self.np_random.integers(2**31)))
+        if self.depth_noise != "none":  # as the simulated robot draws it for this seed (unseeded:
+            # from the env's stream, drawn only here so that exact depth keeps its episodes' scenes)
+            noise_seed = seed if seed is not None else int(self.np_random.integers(2**31))
+            self._depth_rng = np.random.default_rng([noise_seed, DEPTH_NOISE_STREAM])
         self.sim.reset(scene_seed)
         self._expert = None  # this episode's, made at its first expert_action()
         return self._observation(), {"is_success": False, "task": self.task_name}
@@ -245,7 +260,19 @@ class PandaPointCloudEnv(gym.Env):
 
     def point_cloud(self) -> np.ndarray:
         """(num_points, 3 or 6) float32 cloud of the current state (see the module docstring)."""
-        return self._cloud_from_frames(self._depth_renderer.render(self.sim.data))
+        return self._cloud_from_frames(self._render_depth())
+
+    def _render_depth(self) -> dict:
+        """The cloud cameras' frames, their depth as the ``depth_noise`` model returns it."""
+        frames = self._depth_renderer.render(self.sim.data)
+        if self.depth_noise == "none":
+            return frames
+        return {
+            camera: dataclasses.replace(
+                frame, depth=add_depth_noise(frame.depth, frame.K, self.depth_noise, self._depth_rng)
+            )
+            for camera, frame in frames.items()
+        }
 
     def _cloud_from_frames(self, frames: dict) -> np.ndarray:
         depth, cam_to_world, rgb = stack_frames(frames, self.cameras, rgb=self.use_color)
@@ -267,7 +294,7 @@ class PandaPointCloudEnv(gym.Env):
         return (self.video_camera,) if self.video_in_observation else ()
 
     def _observation(self) -> dict:
-        frames = self._depth_renderer.render(self.sim.data)
+        frames = self._render_depth()
         obs = {"agent_pos": self.sim.agent_pos(), self.cloud_key: self._cloud_from_frames(frames)}
         if self.depth_images:
             obs |= {depth_image_key(c): depth_millimetres(frames[c].depth)[None] for c in self.cameras}

@@ -94,7 +94,7 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 from lerobot_pointflowmatch import compat
 from lerobot_pointflowmatch.calibration.calibration_file import Calibration, CameraCalibration
 from lerobot_pointflowmatch.envs.depth_images import MM_PER_M, depth_millimetres
-from lerobot_pointflowmatch.envs.depth_noise import add_depth_noise
+from lerobot_pointflowmatch.envs.depth_noise import DEPTH_NOISE_STREAM, add_depth_noise
 from lerobot_pointflowmatch.envs.panda.sim import TaskSim
 from lerobot_pointflowmatch.envs.rendering import (
     MultiCameraRenderer,
@@ -117,7 +117,6 @@ else:  # no SimRobot: the class exists for LeRobot's factory to find, and refuse
 logger = logging.getLogger(__name__)
 
 MOVING_CAMERAS = ("wrist",)  # on the hand: no fixed pose for a calibration file
-DEPTH_NOISE_STREAM = 0x5EED_DE97  # the depth noise's seed stream, apart from the scene's
 
 
 def scene_seed(seed: int | None) -> int | None:
