@@ -70,7 +70,9 @@ def main() -> None:
                 repo_id = f"local/pfm_{args.task}"
                 # What lerobot-train asks the dataset for with this policy config.
                 deltas = resolve_delta_timestamps(config, LeRobotDatasetMetadata(repo_id, root=root))
-                # The plugin's read applies to tables loaded while it is on: one dataset per mode.
+                # The plugin's read applies to tables loaded while it is on (a PointFlowMatch config
+                # turns it on): one dataset per mode.
+                column_queries.disable_column_queries()
                 dataset = {"lerobot": LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)}
                 column_queries.enable_column_queries()
                 dataset["columns"] = LeRobotDataset(repo_id, root=root, delta_timestamps=deltas)
