@@ -309,3 +309,121 @@ def depth_to_points(
                         )
                         points[b, i, k] = np.float32(fused) if ok else np.nan
     return points, valid
+
+
+@numba.njit(cache=True, nogil=True)
+def _shell_gap(x: float, low: float, size: float, cell: int) -> float:
+    """How far ``x`` lies inside its cell (``cell``-th of ``size`` from ``low``) along one axis."""
+    start = low + cell * size
+    return max(0.0, min(x - start, start + size - x))
+
+
+@numba.njit(cache=True, nogil=True)
+def _grid(xyz: np.ndarray, low: np.ndarray, size: float, dims: np.ndarray):
+    """The points' cells, each cell's first row in cell order (and one past the last), and the
+    rows in cell order."""
+    n = xyz.shape[0]
+    cells = np.empty((n, 3), dtype=np.int64)
+    starts = np.zeros(dims[0] * dims[1] * dims[2] + 1, dtype=np.int64)
+    for i in range(n):
+        for a in range(3):
+            cells[i, a] = min(int((xyz[i, a] - low[a]) / size), dims[a] - 1)
+        starts[(cells[i, 0] * dims[1] + cells[i, 1]) * dims[2] + cells[i, 2] + 1] += 1
+    for c in range(1, starts.shape[0]):
+        starts[c] += starts[c - 1]
+    filled = starts[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = (cells[i, 0] * dims[1] + cells[i, 1]) * dims[2] + cells[i, 2]
+        order[filled[c]] = i
+        filled[c] += 1
+    return cells, starts, order
+
+
+@numba.njit(cache=True, nogil=True)
+def _dims(low: np.ndarray, high: np.ndarray, size: float) -> np.ndarray:
+    dims = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        dims[a] = min(int((high[a] - low[a]) / size) + 1, 1024)
+    return dims
+
+
+@numba.njit(cache=True, nogil=True)
+def knn_distances(xyz: np.ndarray, num_neighbors: int, per_cell: float = 4.0) -> np.ndarray:
+    """Each point's distances to its ``num_neighbors`` nearest points (itself included), sorted,
+    exact: what scipy's ``cKDTree(xyz).query(xyz, k)`` returns, bit for bit.
+
+    A uniform grid of about ``per_cell`` points per occupied cell (sized for a volume, then once
+    more for what it found: clouds of surfaces fill few cells); each query searches shells of
+    cells around its own, nearest first, until no unsearched cell can hold a point nearer than
+    its k-th.
+
+    Args:
+        xyz: (N, 3) float64, N >= 1, finite. num_neighbors: k, 1 <= k <= N.
+    Returns:
+        (N, k) float64, ascending along each row.
+    """
+    n, k = xyz.shape[0], num_neighbors
+    low, high = np.empty(3), np.empty(3)
+    for a in range(3):
+        low[a], high[a] = xyz[0, a], xyz[0, a]
+    for i in range(1, n):
+        for a in range(3):
+            low[a], high[a] = min(low[a], xyz[i, a]), max(high[a], xyz[i, a])
+    span = max(high[0] - low[0], high[1] - low[1], high[2] - low[2], 1e-12)
+    volume = 1.0
+    for a in range(3):
+        volume *= max(high[a] - low[a], span * 1e-3)  # a flat cloud still gets a volume
+    size = max((volume * per_cell / n) ** (1.0 / 3.0), span / 1023.0)  # at most 1024 cells a side
+    dims = _dims(low, high, size)
+    cells, starts, order = _grid(xyz, low, size, dims)
+    occupied = 0
+    for c in range(starts.shape[0] - 1):
+        occupied += starts[c + 1] > starts[c]
+    if n / occupied < 0.5 * per_cell:  # sparser than a volume: a surface's points per cell grow
+        size = max(size * np.sqrt(per_cell * occupied / n), span / 1023.0)  # with the cell's area
+        dims = _dims(low, high, size)
+        cells, starts, order = _grid(xyz, low, size, dims)
+    grid = np.empty((n, 3))  # the points in cell order, for locality
+    for j in range(n):
+        for a in range(3):
+            grid[j, a] = xyz[order[j], a]
+
+    out = np.empty((n, k))
+    best = np.empty(k)
+    widest = max(dims[0], dims[1], dims[2])
+    for q in range(n):
+        i = order[q]  # queries in cell order too
+        best[:] = np.inf
+        cx, cy, cz = cells[i, 0], cells[i, 1], cells[i, 2]
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        gap = min(
+            _shell_gap(x, low[0], size, cx), _shell_gap(y, low[1], size, cy), _shell_gap(z, low[2], size, cz)
+        )
+        r = 0
+        while True:
+            for gx in range(max(cx - r, 0), min(cx + r, dims[0] - 1) + 1):
+                for gy in range(max(cy - r, 0), min(cy + r, dims[1] - 1) + 1):
+                    on_x_or_y = abs(gx - cx) == r or abs(gy - cy) == r
+                    for gz in range(max(cz - r, 0), min(cz + r, dims[2] - 1) + 1):
+                        if not on_x_or_y and abs(gz - cz) != r:
+                            continue  # inside the shell: searched before
+                        c = (gx * dims[1] + gy) * dims[2] + gz
+                        for j in range(starts[c], starts[c + 1]):
+                            dx, dy, dz = grid[j, 0] - x, grid[j, 1] - y, grid[j, 2] - z
+                            d2 = dx * dx + dy * dy + dz * dz  # in cKDTree's order
+                            if d2 < best[k - 1]:
+                                slot = k - 1
+                                while slot > 0 and best[slot - 1] > d2:
+                                    best[slot] = best[slot - 1]
+                                    slot -= 1
+                                best[slot] = d2
+            # Every point outside the searched cells lies at least r * size + gap away (less a
+            # rounding margin); the search is also over once it covered the whole grid.
+            reach = max(0.0, r * size + gap - 1e-9 * size)
+            if best[k - 1] <= reach * reach or r >= widest:
+                break
+            r += 1
+        for m in range(k):
+            out[i, m] = np.sqrt(best[m])
+    return out

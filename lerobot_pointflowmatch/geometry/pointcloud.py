@@ -302,9 +302,11 @@ def statistical_outlier_mask(
     ``d < mean(d) + std_ratio * std(d)``, mean and (sample) standard deviation over its cloud,
     all in float64 as open3d computes them.
 
-    Exact k-nearest neighbours: on the CPU from a k-d tree per cloud (scipy's ``cKDTree``,
-    O(N log N), on ``torch.get_num_threads()`` workers); on other devices by brute force in
-    chunks of queries (O(N^2) per cloud, which a GPU runs fast on a few thousand points).
+    Exact k-nearest neighbours: on the CPU from a uniform grid per cloud (a compiled loop,
+    :func:`~lerobot_pointflowmatch.geometry.cpu_kernels.knn_distances`: about O(N k) on clouds
+    of even density such as a voxel grid's, slower where the density varies by orders of
+    magnitude); on other devices by brute force in chunks of queries (O(N^2) per cloud, which a
+    GPU runs fast on a few thousand points).
 
     Args:
         points: (B, N, C), xyz first. valid: (B, N).
@@ -318,7 +320,7 @@ def statistical_outlier_mask(
         raise ValueError(f"need num_neighbors >= 1 and std_ratio > 0, got {num_neighbors} and {std_ratio}.")
     xyz = points[..., :3].detach()
     if xyz.device.type == "cpu":
-        mean_dist = _mean_neighbour_distance_kdtree(xyz, valid, num_neighbors)
+        mean_dist = _mean_neighbour_distance_grid(xyz, valid, num_neighbors)
     else:
         mean_dist = _mean_neighbour_distance_brute_force(xyz, valid, num_neighbors, chunk_size)
     count = valid.sum(-1, keepdim=True).to(mean_dist.dtype)
@@ -329,28 +331,26 @@ def statistical_outlier_mask(
     return valid & (mean_dist < cloud_mean + std_ratio * std)
 
 
-def _mean_neighbour_distance_kdtree(xyz: Tensor, valid: Tensor, num_neighbors: int) -> Tensor:
+def _mean_neighbour_distance_grid(xyz: Tensor, valid: Tensor, num_neighbors: int) -> Tensor:
     """(B, N) float64: each valid point's mean distance to its k nearest valid points (itself
     included; fewer when the cloud has fewer), 0 for invalid rows."""
-    from scipy.spatial import cKDTree  # imported here: the GPU path and the rest never need it
+    from lerobot_pointflowmatch.geometry import cpu_kernels  # numba: imported when first needed
 
     mean_dist = torch.zeros(valid.shape, dtype=torch.float64)
-    workers = max(1, torch.get_num_threads())
     for b in range(xyz.shape[0]):
         rows = valid[b].nonzero().flatten()
         if len(rows) == 0:
             continue
-        cloud = xyz[b, rows].to(torch.float64).numpy()
-        k = min(num_neighbors, len(rows))
-        distances, _ = cKDTree(cloud).query(cloud, k=k, workers=workers)
-        mean_dist[b, rows] = torch.from_numpy(np.asarray(distances).reshape(len(rows), k).mean(axis=1))
+        cloud = np.ascontiguousarray(xyz[b, rows].to(torch.float64).numpy())
+        distances = cpu_kernels.knn_distances(cloud, min(num_neighbors, len(rows)))
+        mean_dist[b, rows] = torch.from_numpy(distances.mean(axis=1))
     return mean_dist
 
 
 def _mean_neighbour_distance_brute_force(
     xyz: Tensor, valid: Tensor, num_neighbors: int, chunk_size: int | None
 ) -> Tensor:
-    """As :func:`_mean_neighbour_distance_kdtree`, by brute force on ``xyz``'s device."""
+    """As :func:`_mean_neighbour_distance_grid`, by brute force on ``xyz``'s device."""
     b, n, _ = xyz.shape
     k = min(num_neighbors, n)
     if chunk_size is None:

@@ -178,3 +178,34 @@ def test_depth_to_points_on_the_cpu_is_the_torch_back_projection(monkeypatch, ed
     assert bool(compiled[0][~compiled[1]].isnan().all())
     # The same points to float32 rounding: torch's addcmul fuses the multiply-add or not by CPU.
     torch.testing.assert_close(compiled[0][compiled[1]], eager[0][eager[1]], rtol=2e-7, atol=1e-7)
+
+
+def knn_clouds() -> dict[str, np.ndarray]:
+    """Clouds a grid search can get wrong: even, flat, a line beside a dense blob (density 1000x
+    apart), duplicated points (ties), collinear on an axis, a handful of points, one point."""
+    rng = np.random.default_rng(0)
+    return {
+        "cube": rng.random((3000, 3)),
+        "plane": np.c_[rng.random((2000, 2)), np.full(2000, 0.3)],
+        "line and blob": np.r_[
+            np.c_[np.linspace(0, 1, 1000), np.zeros((1000, 2))], rng.normal(0.5, 0.005, (1000, 3))
+        ],
+        "duplicates": np.repeat(rng.random((200, 3)), 6, axis=0),
+        "axis": np.c_[np.zeros(500), np.zeros(500), rng.random(500)],
+        "few": rng.random((7, 3)) * 1e-4,
+        "one": rng.random((1, 3)),
+    }
+
+
+@pytest.mark.parametrize("name", list(knn_clouds()))
+def test_knn_distances_are_scipys_k_d_tree_bit_for_bit(name):
+    from scipy.spatial import cKDTree
+
+    xyz = knn_clouds()[name]
+    for k in sorted({1, min(5, len(xyz)), min(16, len(xyz)), len(xyz) if len(xyz) < 20 else 16}):
+        expected, _ = cKDTree(xyz).query(xyz, k=k)
+        got = cpu_kernels.knn_distances(np.ascontiguousarray(xyz), k)
+        assert got.shape == (len(xyz), k)
+        np.testing.assert_array_equal(
+            got, np.asarray(expected).reshape(len(xyz), k), err_msg=f"{name}, k={k}"
+        )

@@ -206,7 +206,7 @@ def mask_threshold(mean_dist: torch.Tensor, valid: torch.Tensor, std_ratio: floa
 
 
 def test_outlier_removal_on_the_cpu_finds_what_brute_force_on_a_gpu_finds():
-    # The CPU's k-d tree and the brute force that other devices run must give the same mean
+    # The CPU's grid search and the brute force that other devices run must give the same mean
     # neighbour distances and so the same mask: invalid rows, a cloud smaller than k included.
     generator = torch.Generator().manual_seed(0)
     xyz = torch.randn(3, 1500, 3, generator=generator, dtype=torch.float64)
@@ -214,10 +214,10 @@ def test_outlier_removal_on_the_cpu_finds_what_brute_force_on_a_gpu_finds():
     valid = torch.rand(3, 1500, generator=generator) > 0.3
     valid[2] = torch.arange(1500) < 5  # 5 valid points for 16 neighbours
     for k in (1, 16):
-        tree = pc._mean_neighbour_distance_kdtree(xyz, valid, k)
+        tree = pc._mean_neighbour_distance_grid(xyz, valid, k)
         brute = pc._mean_neighbour_distance_brute_force(xyz, valid, k, chunk_size=256)
         # cdist's matrix-product formula is exact to about 1e-7 (a point's distance to itself
-        # among them); the tree's distances are exact.
+        # among them); the grid's distances are exact.
         torch.testing.assert_close(tree, brute, rtol=0, atol=1e-6)
     # k = 1 is a point's distance to itself, 0 for all: compare the masks at k = 16.
     brute_mask = valid & (brute < mask_threshold(brute, valid))
