@@ -173,7 +173,12 @@ class PandaSuite(Suite):
         if not control_hz.is_integer():  # PandaPointCloudEnvConfig.fps is an int
             raise ValueError(f"control_hz {control_hz} has no --env.fps equivalent (an integer).")
         depth_images = settings.pop("depth_images", False)
-        return [f"--env.fps={int(control_hz)}", *(["--env.depth_images=true"] if depth_images else [])]
+        depth_noise = settings.pop("depth_noise", "none")
+        return [
+            f"--env.fps={int(control_hz)}",
+            *(["--env.depth_images=true"] if depth_images else []),
+            *([f"--env.depth_noise={depth_noise}"] if depth_noise != "none" else []),
+        ]
 
 
 class MetaWorldSuite(Suite):

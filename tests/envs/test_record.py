@@ -136,12 +136,14 @@ def test_the_recording_settings_rebuild_the_same_env_in_lerobot_eval(tmp_path):
             "cloud": {"table_clearance": None, "sampling": "fps", "use_color": True},
             "image_cameras": ("wrist",),
             "control_hz": 5,
+            "depth_noise": "medium",
         },
     )
     rebuilt = parse_env_flags(eval_env_flags(other)).gym_kwargs
     assert rebuilt["cloud"]["table_clearance"] is None and rebuilt["cloud"]["sampling"] == "fps"
     assert rebuilt["cloud"]["use_color"]
     assert rebuilt["image_cameras"] == ("wrist",) and rebuilt["control_hz"] == 5.0
+    assert rebuilt["depth_noise"] == "medium"
 
 
 def test_every_cloud_setting_reaches_each_place_with_no_mapping():
