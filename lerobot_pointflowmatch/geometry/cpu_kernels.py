@@ -319,6 +319,14 @@ def _shell_gap(x: float, low: float, size: float, cell: int) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
+def _outside(x: float, low: float, size: float, cell: int) -> float:
+    """How far ``x`` lies outside a cell along one axis (0 inside), less a rounding margin: a
+    point's cell comes from a division, so it may sit a hair beyond the cell's computed bounds."""
+    start = low + cell * size
+    return max(0.0, start - x - 1e-9 * size, x - start - size - 1e-9 * size)
+
+
+@numba.njit(cache=True, nogil=True)
 def _grid(xyz: np.ndarray, low: np.ndarray, size: float, dims: np.ndarray):
     """The points' cells, each cell's first row in cell order (and one past the last), and the
     rows in cell order."""
@@ -349,7 +357,7 @@ def _dims(low: np.ndarray, high: np.ndarray, size: float) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def knn_distances(xyz: np.ndarray, num_neighbors: int, per_cell: float = 4.0) -> np.ndarray:
+def knn_distances(xyz: np.ndarray, num_neighbors: int, per_cell: float = 8.0) -> np.ndarray:
     """Each point's distances to its ``num_neighbors`` nearest points (itself included), sorted,
     exact: what scipy's ``cKDTree(xyz).query(xyz, k)`` returns, bit for bit.
 
@@ -408,6 +416,11 @@ def knn_distances(xyz: np.ndarray, num_neighbors: int, per_cell: float = 4.0) ->
                     for gz in range(max(cz - r, 0), min(cz + r, dims[2] - 1) + 1):
                         if not on_x_or_y and abs(gz - cz) != r:
                             continue  # inside the shell: searched before
+                        ox = _outside(x, low[0], size, gx)
+                        oy = _outside(y, low[1], size, gy)
+                        oz = _outside(z, low[2], size, gz)
+                        if ox * ox + oy * oy + oz * oz > best[k - 1]:
+                            continue  # no point of this cell can be among the k nearest
                         c = (gx * dims[1] + gy) * dims[2] + gz
                         for j in range(starts[c], starts[c + 1]):
                             dx, dy, dz = grid[j, 0] - x, grid[j, 1] - y, grid[j, 2] - z
