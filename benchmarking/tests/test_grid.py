@@ -437,6 +437,6 @@ def test_a_smoke_grid_through_submitit_resumes_a_killed_job_from_its_checkpoint(
     assert all("main" in record["runs"][t]["pfm_cfm"][s] for t in TASKS for s in ("0", "1"))
     assert sorted(record["demos"]) == sorted(TASKS) and not record.get("failures")
     job_logs = sorted((runs / grid.SUBMITIT_DIR).rglob("*_log.out"))
-    assert len(job_logs) == 8  # close_door's demos (re-used) and its killed sub-run again
+    assert len(job_logs) == 7  # its killed sub-run again; close_door's recorded demos get no job
     assert sum("recording 2 expert demos" in log.read_text() for log in job_logs) == 2
     assert str(tmp_path) not in (runs / "results.json").read_text()  # its paths relative, as ever
