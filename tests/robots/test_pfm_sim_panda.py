@@ -419,3 +419,25 @@ def test_lerobots_sim_robot_on_the_panda_env_is_refused_naming_ours(monkeypatch)
         PandaPointCloudEnvConfig()
     monkeypatch.setattr(sys, "argv", ["lerobot-eval", "--env.type=panda_pointcloud"])
     PandaPointCloudEnvConfig()
+
+
+def test_lerobots_remote_rollout_cannot_declare_the_depth_images_yet(make_robot):
+    """Why ``lerobot-rollout --inference.type=remote`` does not run a depth-camera policy: the
+    remote client declares each observation it sends from the robot's dataset features
+    (``build_remote_rollout_context``), and LeRobot 0.7.1 makes every camera feature an RGB
+    ``FeatureSpec`` (uint8, 3 channels), while its protocol has no uint16 at all. This fails when a
+    LeRobot release lifts that: then the remote path (docs/real_robot.md, "Inference modes")
+    can be supported and this test replaced by a rollout."""
+    from lerobot.rollout.context import _feature_spec
+    from lerobot.utils.feature_spec import FeatureSpec
+    from lerobot.utils.feature_utils import hw_to_dataset_features
+
+    robot = make_robot(cameras=cameras("front"))
+    features = hw_to_dataset_features(robot.observation_features, "observation")
+    depth = features["observation.images.front_depth"]
+    robot.connect()
+    assert robot.get_observation()["front_depth"].dtype == np.uint16
+    with pytest.raises(ValueError, match="RGB features need HWC uint8 with three channels"):
+        _feature_spec("observation.images.front_depth", depth, "depth")
+    with pytest.raises(ValueError, match="unsupported dtype 'uint16'"):
+        FeatureSpec("observation.images.front_depth", (SIZE, SIZE, 1), "uint16", semantics="depth")
