@@ -143,8 +143,10 @@ def main() -> None:
     args = parser.parse_args()
 
     columns = ("object_first", "object", "object_min", "robot", "static", "other")
-    print(f"points of {TABLE_CLOUD['num_points']} per cloud by what they lie on, medians over the steps of "
-          f"{args.episodes} expert episodes (object_first: the first step; object_min: the fewest)")
+    print(
+        f"points of {TABLE_CLOUD['num_points']} per cloud by what they lie on, medians over the steps of "
+        f"{args.episodes} expert episodes (object_first: the first step; object_min: the fewest)"
+    )
     print("| task | " + " | ".join(columns) + " | steps | ours (DP3's statistic) | DP3 |")
     print("|---" * (len(columns) + 4) + "|")
     rows = {}
