@@ -47,7 +47,8 @@ TABLE_CLOUD = {
     "sampling": "fps",
 }
 EVAL_SEED = 100000  # the table's first evaluation episode
-RECORDS = ("docs/runs/metaworld.json", "docs/runs/metaworld_mt50.json")
+REPO = Path(__file__).resolve().parents[1]
+RECORDS = (REPO / "docs/runs/metaworld.json", REPO / "docs/runs/metaworld_mt50.json")
 
 
 ROBOT_JOINT_PREFIXES = ("right_j", "r_close", "l_close")  # the Sawyer's arm and gripper joints
@@ -120,9 +121,9 @@ def table_success(task: str) -> tuple[float | None, float | None]:
 
     ours = []
     for path in RECORDS:
-        if not Path(path).exists():
+        if not path.exists():
             continue
-        runs = json.loads(Path(path).read_text())["runs"].get(task, {}).get("pfm_cfm", {})
+        runs = json.loads(path.read_text())["runs"].get(task, {}).get("pfm_cfm", {})
         for entry in runs.values():
             periodic = sorted((v["success"] for v in entry.get("periodic", {}).values()), reverse=True)
             if len(periodic) >= 5:
