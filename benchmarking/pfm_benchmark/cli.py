@@ -37,7 +37,7 @@ from pfm_benchmark import record as records
 from pfm_benchmark.budgets import DEFAULT_BUDGET, DEFAULT_RESULTS, METHODS, budget_listing, default_results
 from pfm_benchmark.provenance import machine_info
 from pfm_benchmark.report import write_report
-from pfm_benchmark.rundir import MANIFEST
+from pfm_benchmark.rundir import MANIFEST, RESULTS_FILE
 from pfm_benchmark.runner import missing_results, run_grid
 from pfm_benchmark.settings import FINGERPRINT, TRAINING_FINGERPRINT, Settings, budget_changes, resolve
 from pfm_benchmark.subrun import Outcome
@@ -276,6 +276,14 @@ def check_run(args: argparse.Namespace, settings: Settings, run_dir: Path) -> No
         raise SystemExit(
             "--report-only needs --resume and the --output-dir or --results-json of an existing run."
         )
+    if args.report_only and not (
+        (run_dir / MANIFEST).exists()
+        or (run_dir / RESULTS_FILE).exists()
+        or (args.results_json is not None and args.results_json.exists())
+    ):
+        # Else it would write an empty report, by default over the suite's own in docs/.
+        where = args.results_json if args.results_json is not None else run_dir
+        raise SystemExit(f"--report-only: there is no run at {where} (nothing was written).")
     if settings.trainings_from:
         check_trainings_from(settings)
     if args.results_json is not None and args.results_json.exists():

@@ -239,6 +239,11 @@ def test_report_only_runs_nothing_and_lists_what_is_missing(tmp_path):
     run_dir, results_md = tmp_path / "runs", tmp_path / "RESULTS.md"
     with pytest.raises(SystemExit, match="--report-only needs --resume"):
         cli.main(["--budget", "ci", "--report-only", "--output-dir", str(run_dir)])
+    # No run there: refused, and no empty report written (by default over the suite's own).
+    with pytest.raises(SystemExit, match=f"there is no run at {run_dir}"):
+        cli.main(["--budget", "ci", "--resume", "--report-only", "--output-dir", str(run_dir),
+                  "--results", str(results_md)])  # fmt: skip
+    assert not results_md.exists() and not run_dir.exists()
     run_dir.mkdir()
     (run_dir / rundir.MANIFEST).write_text(json.dumps(settings_of("--budget", "ci").to_json()))
     args = [
