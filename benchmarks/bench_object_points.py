@@ -32,20 +32,13 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lerobot_pointflowmatch.envs.metaworld.defaults import MetaWorldCloudSettings  # noqa: E402
 from lerobot_pointflowmatch.envs.metaworld.env import MetaWorldPointCloudEnv  # noqa: E402
 from lerobot_pointflowmatch.envs.metaworld.tasks import BENCHMARK_TASKS  # noqa: E402
 
-# The table's cloud, as its lerobot-eval commands set it (docs/runs/metaworld.json).
-TABLE_CLOUD = {
-    "cameras": ("corner2",),
-    "camera_height": 128,
-    "camera_width": 128,
-    "num_points": 512,
-    "voxel_size": None,
-    "table_clearance": None,
-    "use_color": False,
-    "sampling": "fps",
-}
+# The table's cloud: Meta-World's defaults (corner2, 128 x 128, 512 points by farthest-point
+# sampling), which its lerobot-eval commands spell out (docs/runs/metaworld.json).
+CLOUD = MetaWorldCloudSettings()
 EVAL_SEED = 100000  # the table's first evaluation episode
 REPO = Path(__file__).resolve().parents[1]
 RECORDS = (REPO / "docs/runs/metaworld.json", REPO / "docs/runs/metaworld_mt50.json")
@@ -84,10 +77,10 @@ def label_points(model, data, camera: str, cloud: np.ndarray, kinds: np.ndarray,
 def count_object_points(task: str, episodes: int, tolerance: float, max_steps: int) -> dict[str, float]:
     """Medians over the episodes' steps of the cloud's points on task objects (at the first step
     and over all steps), on the robot, on the static scene and unlabelled."""
-    env = MetaWorldPointCloudEnv(task, cloud=TABLE_CLOUD, render_mode=None)
+    env = MetaWorldPointCloudEnv(task, cloud=CLOUD, render_mode=None)
     model, data = env.unwrapped_metaworld.model, env.unwrapped_metaworld.data
     kinds = body_kinds(model)
-    camera = TABLE_CLOUD["cameras"][0]
+    camera = CLOUD.cameras[0]
     first, counts = [], {name: [] for name in ("object", "robot", "static", "other")}
     try:
         for episode in range(episodes):
@@ -117,21 +110,16 @@ def _median(values: list[float]) -> float:
 
 def table_success(task: str) -> tuple[float | None, float | None]:
     """(ours by DP3's statistic, mean over the recorded seeds; DP3 published) or Nones."""
-    from pfm_benchmark.report.whole_table import published_table  # the report's DP3 column
+    # The report's own definitions: DP3's statistic and DP3's column.
+    from pfm_benchmark.report.numbers import best5_stats
+    from pfm_benchmark.report.whole_table import published_table
 
-    ours = []
+    ours = None
     for path in RECORDS:
-        if not path.exists():
-            continue
-        runs = json.loads(path.read_text())["runs"].get(task, {}).get("pfm_cfm", {})
-        for entry in runs.values():
-            periodic = sorted((v["success"] for v in entry.get("periodic", {}).values()), reverse=True)
-            if len(periodic) >= 5:
-                ours.append(sum(periodic[:5]) / 5)
-        if ours:
+        if path.exists() and (ours := best5_stats(json.loads(path.read_text()), task, "pfm_cfm")):
             break
     published = published_table()["dp3"].get(task, {}).get("dp3")
-    return (sum(ours) / len(ours) if ours else None), (published[0] if published else None)
+    return (ours[0] if ours else None), (published[0] if published else None)
 
 
 def main() -> None:
@@ -145,7 +133,7 @@ def main() -> None:
 
     columns = ("object_first", "object", "object_min", "robot", "static", "other")
     print(
-        f"points of {TABLE_CLOUD['num_points']} per cloud by what they lie on, medians over the steps of "
+        f"points of {CLOUD.num_points} per cloud by what they lie on, medians over the steps of "
         f"{args.episodes} expert episodes (object_first: the first step; object_min: the fewest)"
     )
     print("| task | " + " | ".join(columns) + " | steps | ours (DP3's statistic) | DP3 |")
@@ -160,7 +148,7 @@ def main() -> None:
         cells += ["–" if ours is None else f"{ours:.1f}", "–" if dp3 is None else f"{dp3:.0f}"]
         print(f"| `{task}` | " + " | ".join(cells) + " |", flush=True)
     if args.json:
-        settings = {"cloud": TABLE_CLOUD, "episodes": args.episodes, "tolerance_m": args.tolerance}
+        settings = {"cloud": CLOUD.to_dict(), "episodes": args.episodes, "tolerance_m": args.tolerance}
         args.json.write_text(json.dumps({"settings": settings, "rows": rows}, indent=1, default=str) + "\n")
 
 

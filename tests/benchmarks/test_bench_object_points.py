@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,14 +17,13 @@ SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_object_poin
 def bench():
     spec = importlib.util.spec_from_file_location("bench_object_points", SCRIPT)
     module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("bench_object_points", module)
     spec.loader.exec_module(module)
     return module
 
 
 @pytest.fixture(scope="module")
 def drawer(bench):
-    env = bench.MetaWorldPointCloudEnv("drawer-open-v3", cloud=bench.TABLE_CLOUD, render_mode=None)
+    env = bench.MetaWorldPointCloudEnv("drawer-open-v3", cloud=bench.CLOUD, render_mode=None)
     observation, _ = env.reset(seed=bench.EVAL_SEED)
     yield env, np.asarray(observation["pointcloud"])[:, :3]
     env.close()
